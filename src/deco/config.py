@@ -1,0 +1,313 @@
+"""Typed configs and the named presets.
+
+Every field has a one-line comment; `__post_init__` checks values loudly. Presets are Python: the
+paper's DECO-50 family (`deco`, `deco-cs`, `deco-ds`, `deco-p`, `deco-ds-permuted`, `deco-r18`,
+`deco-p-r18`), shapes of the reference's simulation configs (`univtac`, `univtac-p`, `libero`,
+`robotwin`), a CPU-sized `sim-small` family, and a tiny `debug` family for tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+Backbone = Literal["resnet18", "resnet34"]
+TactileKind = Literal["none", "taxels", "images", "coupled"]
+Pathway = Literal["decoupled", "permuted"]
+Stage = Literal["vision", "plugin", "scratch"]
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The DECO network. Defaults are the paper's DECO-50 vision model (83,052,892 parameters)."""
+
+    action_dim: int = 28  # A: action DoF (joint position targets)
+    state_dim: int = 28  # S: proprioception DoF; 0 = no state conditioning
+    chunk_size: int = 32  # T: actions per chunk
+    num_views: int = 2  # V: camera views, sharing one trunk
+    image_size: tuple[int, int] = (256, 256)  # (H, W) fed to the trunk
+    rope_axes_dim: tuple[int, int] | None = None  # RoPE reference grid; None = image_size
+    backbone: Backbone = "resnet34"  # torchvision trunk for images
+    pretrained: str | None = None  # None (random init), "torchvision" (ImageNet, downloads), or a file
+    dim: int = 512  # D: hidden size
+    heads: int = 8  # H: attention heads
+    depth: int = 6  # joint blocks
+    mlp_ratio: int = 4  # MLP hidden = mlp_ratio * D
+    num_tasks: int = 10  # task-index embedding rows; 0 = no task conditioning
+    tactile: TactileKind = "none"  # none | taxels (pads, cross-attn) | images (GelSight) | coupled (AdaLN)
+    tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
+    tactile_sensors: int = 2  # taxel arrays / tactile cameras (one per hand)
+    tactile_hidden: int = 512  # hidden width of the all-taxel MLP
+    tactile_region_embedding: bool = False  # learned embedding per tactile token (off in the paper)
+    tactile_image_size: tuple[int, int] = (180, 240)  # (h, w) of tactile images
+    tactile_backbone: Backbone = "resnet18"  # trunk for tactile images
+    adapter_rank: int = 0  # rank of the plug-in adapters; 0 = none
+    adapter_placement: Literal["reference", "parallel"] = "reference"  # where the MLP adapter reads
+    prompt_dim: int = 0  # width of precomputed language embeddings (768 for T5-base); 0 = none
+    pathway: Pathway = "decoupled"  # decoupled (paper) | permuted (state by cross-attn, tactile by AdaLN)
+
+    def __post_init__(self) -> None:
+        if self.dim % self.heads:
+            raise ValueError(f"dim {self.dim} is not divisible by heads {self.heads}")
+        if (self.dim // self.heads) % 4:
+            raise ValueError(f"head dim {self.dim // self.heads} must be divisible by 4 for 2-D RoPE")
+        for name in ("action_dim", "chunk_size", "num_views", "depth", "dim", "heads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.state_dim < 0 or self.num_tasks < 0 or self.adapter_rank < 0:
+            raise ValueError("state_dim, num_tasks and adapter_rank must be >= 0")
+        if self.adapter_rank and self.tactile not in ("taxels", "images"):
+            raise ValueError(f"adapters need a cross-attention tactile encoder, got tactile={self.tactile!r}")
+        if self.pathway == "permuted" and (self.tactile != "taxels" or self.state_dim == 0):
+            raise ValueError("the permuted pathway needs tactile='taxels' and a state (state_dim > 0)")
+        if self.tactile == "coupled" and self.state_dim == 0:
+            raise ValueError("tactile='coupled' concatenates taxels to the state: state_dim must be > 0")
+        if self.tactile in ("taxels", "coupled"):
+            from deco.constants import PAD_LAYOUTS
+
+            if self.tactile_layout not in PAD_LAYOUTS:
+                raise ValueError(
+                    f"unknown tactile layout {self.tactile_layout!r}; known: {sorted(PAD_LAYOUTS)}"
+                )
+        if len(self.image_size) != 2 or min(self.image_size) < 32:
+            raise ValueError(f"image_size must be (H, W) with both >= 32, got {self.image_size}")
+
+    @property
+    def head_dim(self) -> int:
+        return self.dim // self.heads
+
+    @property
+    def rope_grid(self) -> tuple[int, int]:
+        return tuple(self.rope_axes_dim or self.image_size)  # type: ignore[return-value]
+
+    @property
+    def feature_hw(self) -> tuple[int, int]:
+        """Trunk output size: ceil-halving five times (stride 32)."""
+        return stride32_size(self.image_size)
+
+    @property
+    def num_image_tokens(self) -> int:
+        h, w = self.feature_hw
+        return self.num_views * h * w
+
+    @property
+    def uses_tactile(self) -> bool:
+        return self.tactile != "none"
+
+
+def stride32_size(hw: tuple[int, int]) -> tuple[int, int]:
+    def down(n: int) -> int:
+        for _ in range(5):
+            n = (n + 1) // 2
+        return n
+
+    return down(hw[0]), down(hw[1])
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation and bookkeeping for `deco train`."""
+
+    stage: Stage = "vision"  # vision | plugin (frozen base + adapter) | scratch (everything trains)
+    batch_size: int = 8  # per-process batch
+    grad_accum: int = 1  # micro-batches per optimiser step
+    lr: float = 1e-4  # peak learning rate, for the global batch of the recipe
+    lr_min: float = 1e-6  # cosine floor (5e-6 in the DECO-50 recipe)
+    warmup_steps: int = 300  # linear warm-up from 0
+    betas: tuple[float, float] = (0.95, 0.999)  # AdamW betas
+    weight_decay: float = 1e-6  # AdamW weight decay
+    grad_clip: float = 0.0  # max grad norm; 0 = off (the reference does not clip)
+    ema_decay: float = 0.999  # EMA of the weights for validation and export; 0 = off
+    time_sampling: Literal["logit_normal", "uniform"] = "logit_normal"  # flow time distribution
+    num_steps: int = 5  # Euler steps at inference and validation
+    schedule: Literal["shifted", "uniform"] = "shifted"  # reference FLUX-shifted or uniform
+    val_fraction: float = 0.1  # held-out episodes
+    val_every: int = 500  # steps between validations (and best-checkpoint checks)
+    save_every: int = 1000  # steps between checkpoints
+    keep_last: int = 3  # checkpoints kept
+    log_every: int = 10  # steps between logged scalars
+    num_workers: int = 2  # DataLoader workers per process
+    augment: bool = True  # colour jitter + blur on images
+    resize: Literal["letterbox", "resize"] = "letterbox"  # image fitting
+    seed: int = 0  # global seed; rank r uses seed + r for its data order and noise
+    wandb: bool = False  # log to Weights & Biases too (never needed offline)
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1 or self.grad_accum < 1:
+            raise ValueError(
+                f"batch_size and grad_accum must be >= 1, got {self.batch_size}, {self.grad_accum}"
+            )
+        if not 0 < self.lr_min <= self.lr:
+            raise ValueError(f"need 0 < lr_min <= lr, got lr={self.lr}, lr_min={self.lr_min}")
+        if not 0 <= self.ema_decay < 1:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+        if not 0 <= self.val_fraction < 1:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    model: ModelConfig
+    train: TrainConfig = field(default_factory=TrainConfig)
+    description: str = ""
+    base: str | None = None  # the vision preset a plug-in preset adapts
+
+
+def _d50(**kw: Any) -> ModelConfig:
+    return ModelConfig(**kw)
+
+
+_TAXELS = dict(tactile="taxels")
+_PLUGIN = dict(tactile="taxels", adapter_rank=32)
+_D50_TRAIN = TrainConfig(lr_min=5e-6)
+_PLUGIN_TRAIN = TrainConfig(stage="plugin", lr_min=5e-6)
+_SCRATCH_TRAIN = TrainConfig(stage="scratch", lr_min=5e-6)
+
+# CPU-sized: a ResNet-18 trunk on 128x128 views, 4 blocks of width 256.
+_SMALL = dict(image_size=(128, 128), backbone="resnet18", dim=256, heads=4, depth=4, num_tasks=4)
+_SMALL_TRAIN = dict(lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500)
+# Tiny, for tests.
+_DEBUG = dict(image_size=(64, 64), backbone="resnet18", dim=64, heads=2, depth=2, chunk_size=8, num_tasks=2)
+_DEBUG_TRAIN = dict(batch_size=2, warmup_steps=2, val_every=50, save_every=50, num_workers=0, log_every=1)
+
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in [
+        Preset("deco", _d50(), _D50_TRAIN, "DECO-50 vision DECO (ResNet-34), 83.05 M"),
+        Preset("deco-cs", _d50(tactile="coupled"), _SCRATCH_TRAIN, "DECO.cs: raw taxels joined to the state"),
+        Preset("deco-ds", _d50(**_TAXELS), _SCRATCH_TRAIN, "DECO.ds: tactile cross-attention from scratch"),
+        Preset("deco-p", _d50(**_PLUGIN), _PLUGIN_TRAIN, "DECO.p: plug-in tactile adapter", base="deco"),
+        Preset(
+            "deco-ds-permuted",
+            _d50(tactile="taxels", pathway="permuted"),
+            _SCRATCH_TRAIN,
+            "pathways swapped: state by cross-attention, tactile by AdaLN",
+        ),
+        Preset("deco-r18", _d50(backbone="resnet18"), _D50_TRAIN, "DECO-50 vision DECO with ResNet-18"),
+        Preset(
+            "deco-p-r18",
+            _d50(backbone="resnet18", **_PLUGIN),
+            _PLUGIN_TRAIN,
+            "DECO.p, ResNet-18",
+            base="deco-r18",
+        ),
+        Preset(
+            "univtac",
+            ModelConfig(action_dim=9, state_dim=9, chunk_size=16, image_size=(180, 320), num_tasks=8),
+            description="UniVTAC shapes (reference deco_univtac_80m)",
+        ),
+        Preset(
+            "univtac-p",
+            ModelConfig(
+                action_dim=9,
+                state_dim=9,
+                chunk_size=16,
+                image_size=(180, 320),
+                num_tasks=8,
+                tactile="images",
+                adapter_rank=32,
+            ),
+            TrainConfig(stage="plugin"),
+            "UniVTAC DECO.p shapes: GelSight images through ResNet-18",
+            base="univtac",
+        ),
+        Preset(
+            "libero",
+            ModelConfig(action_dim=7, state_dim=8, chunk_size=16, num_tasks=40),
+            description="LIBERO shapes (reference README config)",
+        ),
+        Preset(
+            "robotwin",
+            ModelConfig(
+                action_dim=14,
+                state_dim=0,
+                chunk_size=32,
+                num_views=3,
+                image_size=(192, 256),
+                num_tasks=0,
+                prompt_dim=768,
+            ),
+            description="RoboTwin 2.0 shapes: 3 views, T5 prompt cross-attention, no state",
+        ),
+        Preset("sim-small", ModelConfig(**_SMALL), TrainConfig(**_SMALL_TRAIN), "CPU-sized vision DECO"),
+        Preset(
+            "sim-small-p",
+            ModelConfig(**_SMALL, **_PLUGIN),
+            TrainConfig(stage="plugin", **_SMALL_TRAIN),
+            "CPU-sized DECO.p",
+            base="sim-small",
+        ),
+        Preset("debug", ModelConfig(**_DEBUG), TrainConfig(**_DEBUG_TRAIN), "tiny, for tests"),
+        Preset(
+            "debug-p",
+            ModelConfig(**_DEBUG, **_PLUGIN),
+            TrainConfig(stage="plugin", **_DEBUG_TRAIN),
+            "tiny plug-in",
+            base="debug",
+        ),
+        Preset(
+            "debug-cs", ModelConfig(**_DEBUG, tactile="coupled"), TrainConfig(stage="scratch", **_DEBUG_TRAIN)
+        ),
+        Preset("debug-ds", ModelConfig(**_DEBUG, **_TAXELS), TrainConfig(stage="scratch", **_DEBUG_TRAIN)),
+        Preset(
+            "debug-permuted",
+            ModelConfig(**_DEBUG, tactile="taxels", pathway="permuted"),
+            TrainConfig(stage="scratch", **_DEBUG_TRAIN),
+        ),
+    ]
+}
+
+
+def get_preset(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, PRESETS, n=3)
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        raise KeyError(f"unknown preset {name!r}{hint} Known presets: {', '.join(PRESETS)}") from None
+
+
+# ---- (de)serialisation: plain JSON, no code ---------------------------------------------------------
+def to_dict(cfg: Any) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def _from_dict(cls: type, data: dict[str, Any]) -> Any:
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields {unknown}; known: {sorted(names)}")
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    return cls(**kw)
+
+
+def model_config_from_dict(data: dict[str, Any]) -> ModelConfig:
+    return _from_dict(ModelConfig, data)
+
+
+def train_config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    return _from_dict(TrainConfig, data)
+
+
+def override(cfg: Any, assignments: list[str]) -> Any:
+    """Apply `field=value` overrides (values parsed as JSON, else taken as strings)."""
+    names = {f.name for f in dataclasses.fields(cfg)}
+    changes: dict[str, Any] = {}
+    for item in assignments:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"override {item!r} is not of the form field=value")
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(f"unknown {type(cfg).__name__} field {key!r}{hint}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        changes[key] = tuple(value) if isinstance(value, list) else value
+    return dataclasses.replace(cfg, **changes)

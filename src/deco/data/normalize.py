@@ -1,0 +1,97 @@
+"""Normalisation of state, action and tactile from dataset statistics.
+
+Statistics come from `deco stats` (see `deco.data.stats`) as a JSON-able dict keyed by feature name:
+
+    {"observation.state": {"mean": [...], "std": [...], "min": [...], "max": [...],
+                           "q01": [...], "q99": [...], "count": N},
+     "action": {...},
+     "observation.tactile.left": {"max": float, "min": float, ...},
+     "observation.tactile.right": {...}}
+
+The normaliser is built once from those statistics, checked against the features a model expects, and
+applied on the model's device, so training and inference share exactly one code path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
+
+import torch
+
+from deco.constants import ACTION, OBS_STATE, OBS_TACTILE
+
+NormMode = Literal["mean_std", "min_max"]
+_EPS = 1e-8
+
+
+def _vector(stats: Mapping[str, Any], feature: str, field: str, dim: int) -> torch.Tensor:
+    if feature not in stats:
+        raise KeyError(f"statistics have no entry for {feature!r}; entries: {sorted(stats)}")
+    entry = stats[feature]
+    if field not in entry:
+        raise KeyError(f"statistics for {feature!r} have no {field!r}; fields: {sorted(entry)}")
+    v = torch.as_tensor(entry[field], dtype=torch.float32).reshape(-1)
+    if v.numel() != dim:
+        raise ValueError(f"statistics for {feature!r}.{field} have {v.numel()} values, the model expects {dim}")
+    if not torch.isfinite(v).all():
+        raise ValueError(f"statistics for {feature!r}.{field} contain NaN or inf")
+    return v
+
+
+class Normalizer(torch.nn.Module):
+    """Maps raw state/action to the network's space and back; scales taxels into [0, 1].
+
+    mean_std: (x - mean) / std (std clamped to >= 1e-8), as in every shipped reference config.
+    min_max:  2 (x - min) / (max - min) - 1, into [-1, 1].
+    Tactile:  x / max per sensor, clamped to [0, 1] (the DECO-50 recipe).
+    """
+
+    def __init__(
+        self,
+        stats: Mapping[str, Any],
+        state_dim: int,
+        action_dim: int,
+        tactile_sensors: Sequence[str] = (),
+        mode: NormMode = "mean_std",
+    ) -> None:
+        super().__init__()
+        if mode not in ("mean_std", "min_max"):
+            raise ValueError(f"unknown normalisation mode {mode!r}; choose 'mean_std' or 'min_max'")
+        self.mode = mode
+        self.tactile_sensors = tuple(tactile_sensors)
+        for feature, dim, name in ((OBS_STATE, state_dim, "state"), (ACTION, action_dim, "action")):
+            if dim == 0:  # a model without state conditioning needs no state statistics
+                continue
+            if mode == "mean_std":
+                loc = _vector(stats, feature, "mean", dim)
+                scale = _vector(stats, feature, "std", dim).clamp_min(_EPS)
+            else:
+                lo, hi = _vector(stats, feature, "min", dim), _vector(stats, feature, "max", dim)
+                loc, scale = (hi + lo) / 2, ((hi - lo) / 2).clamp_min(_EPS)
+            self.register_buffer(f"{name}_loc", loc, persistent=False)
+            self.register_buffer(f"{name}_scale", scale, persistent=False)
+        tac_max = []
+        for sensor in self.tactile_sensors:
+            key = f"{OBS_TACTILE}.{sensor}"
+            if key not in stats or "max" not in stats[key]:
+                raise KeyError(f"statistics have no tactile maximum for {key!r}; entries: {sorted(stats)}")
+            m = float(stats[key]["max"])
+            if not m > 0:
+                raise ValueError(f"tactile maximum for {key!r} must be positive, got {m}")
+            tac_max.append(m)
+        self.register_buffer("tactile_max", torch.tensor(tac_max, dtype=torch.float32), persistent=False)
+        self.stats = {k: v for k, v in stats.items()}
+
+    def normalize_state(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.state_loc) / self.state_scale
+
+    def normalize_action(self, a: torch.Tensor) -> torch.Tensor:
+        return (a - self.action_loc) / self.action_scale
+
+    def unnormalize_action(self, a: torch.Tensor) -> torch.Tensor:
+        return a * self.action_scale + self.action_loc
+
+    def scale_tactile(self, sensor: str, x: torch.Tensor) -> torch.Tensor:
+        i = self.tactile_sensors.index(sensor)
+        return (x / self.tactile_max[i]).clamp(0.0, 1.0)
