@@ -46,12 +46,19 @@ def test_flow_loss_ignores_padded_steps():
     pad = torch.zeros(2, 6, dtype=torch.bool)
     pad[1, 4:] = True
     masked = flow_loss(v, target, pad)
-    keep = ~pad
-    expected = (v - target).pow(2)[keep].mean()
+    se = (v - target).pow(2)
+    expected = (se[0].mean() + se[1, :4].mean()) / 2  # per sample over its real steps, then batch
     assert torch.allclose(masked, expected)
     v2 = v.clone()
     v2[1, 4:] += 100.0  # whatever the network says on padded steps does not count
     assert torch.allclose(flow_loss(v2, target, pad), masked)
+
+
+def test_flow_loss_of_a_batch_is_the_mean_over_equal_splits():
+    v, target = torch.randn(4, 6, 3), torch.randn(4, 6, 3)
+    pad = torch.rand(4, 6) < 0.4
+    halves = (flow_loss(v[:2], target[:2], pad[:2]) + flow_loss(v[2:], target[2:], pad[2:])) / 2
+    assert torch.allclose(flow_loss(v, target, pad), halves)
 
 
 def test_logit_normal_time_statistics():

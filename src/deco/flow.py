@@ -38,12 +38,17 @@ def velocity_target(actions: Tensor, noise: Tensor) -> Tensor:
 
 
 def flow_loss(velocity: Tensor, target: Tensor, action_is_pad: Tensor | None = None) -> Tensor:
-    """Mean squared error over real (unpadded) chunk steps: sum(mask * se) / (count * A)."""
+    """Mean squared error over real (unpadded) chunk steps, averaged per sample, then over the batch.
+
+    Averaging per sample first makes the loss of a batch the mean of the losses of any equal split of
+    it, so N processes with batch b train exactly like one process with batch N*b.
+    """
     se = (velocity.float() - target.float()).pow(2)  # [B, T, A]
     if action_is_pad is None:
         return se.mean()
     keep = (~action_is_pad).to(se.dtype)[..., None]  # [B, T, 1]
-    return (se * keep).sum() / (keep.sum() * se.shape[-1]).clamp_min(1.0)
+    per_sample = (se * keep).sum(dim=(1, 2)) / (keep.sum(dim=(1, 2)) * se.shape[-1]).clamp_min(1.0)
+    return per_sample.mean()
 
 
 def time_shift(mu: float, t: Tensor) -> Tensor:

@@ -123,12 +123,22 @@ class DecoPolicy(nn.Module):
 
     # ---- training -----------------------------------------------------------------------------------
     def compute_loss(
-        self, batch: Mapping[str, Tensor], generator: torch.Generator | None = None
-    ) -> tuple[Tensor, dict[str, float]]:
+        self,
+        batch: Mapping[str, Tensor],
+        *,
+        noise: Tensor | None = None,
+        t: Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, dict[str, Tensor]]:
+        """Flow-matching loss of a batch. `noise` [B, T, A] and `t` [B] may be given (the trainer draws
+        them per global batch so that results do not depend on the number of processes)."""
         actions = self.normalizer.normalize_action(batch[ACTION].to(self.device).float())  # [B, T, A]
         b = actions.shape[0]
-        noise = torch.randn(actions.shape, generator=generator, device=self.device)
-        t = sample_time(b, dist=self.time_sampling, generator=generator, device=self.device)
+        if noise is None:
+            noise = torch.randn(actions.shape, generator=generator, device=self.device)
+        if t is None:
+            t = sample_time(b, dist=self.time_sampling, generator=generator, device=self.device)
+        noise, t = noise.to(self.device), t.to(self.device)
         x_t = interpolate(actions, noise, t)
         velocity = self.model(x_t, t, **self.model_inputs(batch))
         is_pad = batch.get(ACTION_IS_PAD)
@@ -136,6 +146,10 @@ class DecoPolicy(nn.Module):
             velocity, velocity_target(actions, noise), None if is_pad is None else is_pad.to(self.device)
         )
         return loss, {"loss": loss.detach()}
+
+    def forward(self, batch: Mapping[str, Tensor], **kw: Any) -> tuple[Tensor, dict[str, Tensor]]:
+        # forward is the training loss, so that DistributedDataParallel hooks the right call.
+        return self.compute_loss(batch, **kw)
 
     # ---- inference ----------------------------------------------------------------------------------
     def encode(self, batch: Mapping[str, Tensor]) -> Context:

@@ -75,7 +75,7 @@ class TactileImageEncoder(nn.Module):
         self, backbone: str, dim: int, num_sensors: int, tokens_per_sensor: int, pretrained: str | None = None
     ) -> None:
         super().__init__()
-        self.trunk = build_trunk(backbone, pretrained)
+        self.trunk = build_trunk(backbone, pretrained).to(memory_format=torch.channels_last)
         self.head = nn.Conv2d(512, dim, kernel_size=3, padding=1)
         self.pos_embed = nn.Parameter(torch.zeros(1, tokens_per_sensor, dim))
         self.sensor_embed = nn.Embedding(num_sensors, dim)
@@ -84,7 +84,8 @@ class TactileImageEncoder(nn.Module):
 
     def forward(self, images: Tensor) -> Tensor:
         b, s = images.shape[:2]
-        feats = self.head(self.trunk(images.flatten(0, 1)))  # [B*S, D, h', w']
+        x = images.flatten(0, 1).contiguous(memory_format=torch.channels_last)
+        feats = self.head(self.trunk(x))  # [B*S, D, h', w']
         tokens = feats.flatten(2).transpose(1, 2) + self.pos_embed  # [B*S, h'w', D]
         tokens = tokens.unflatten(0, (b, s)) + self.sensor_embed.weight[None, :, None, :]
         return tokens.flatten(1, 2)

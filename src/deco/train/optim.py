@@ -1,0 +1,127 @@
+"""Optimiser, learning-rate schedule, EMA and the world-size-independent batch layout."""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Iterator
+
+import torch
+from torch import nn
+
+from deco.config import TrainConfig
+
+
+def make_optimizer(params: list[nn.Parameter], cfg: TrainConfig) -> torch.optim.AdamW:
+    if not params:
+        raise ValueError("no trainable parameters: check the stage and the model's adapters")
+    return torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+
+
+def lr_factor(step: int, total_steps: int, cfg: TrainConfig) -> float:
+    """Linear warm-up from 0 to lr, then cosine from lr to exactly lr_min at the last step."""
+    if step < cfg.warmup_steps:
+        return step / cfg.warmup_steps
+    span = max(total_steps - cfg.warmup_steps, 1)
+    progress = min((step - cfg.warmup_steps) / span, 1.0)
+    floor = cfg.lr_min / cfg.lr
+    return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
+
+
+def make_scheduler(
+    opt: torch.optim.Optimizer, total_steps: int, cfg: TrainConfig
+) -> torch.optim.lr_scheduler.LambdaLR:
+    return torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, total_steps, cfg))
+
+
+class EMA:
+    """Exponential moving average of the trainable weights, kept in a frozen copy of the module.
+
+    Frozen parameters and buffers are copied from the live module at export, so the EMA copy never
+    holds stale BatchNorm statistics.
+    """
+
+    def __init__(self, module: nn.Module, decay: float) -> None:
+        self.decay = decay
+        self.module = copy.deepcopy(module).eval().requires_grad_(False)
+        live = dict(module.named_parameters())
+        self._names = [n for n, p in live.items() if p.requires_grad]
+        ema = dict(self.module.named_parameters())
+        self._ema = [ema[n] for n in self._names]
+
+    @torch.no_grad()
+    def update(self, module: nn.Module) -> None:
+        live = dict(module.named_parameters())
+        torch._foreach_lerp_(self._ema, [live[n].detach() for n in self._names], 1 - self.decay)
+
+    @torch.no_grad()
+    def sync_frozen(self, module: nn.Module) -> None:
+        ema_state = self.module.state_dict()
+        trained = set(self._names)
+        for k, v in module.state_dict().items():
+            if k not in trained:
+                ema_state[k].copy_(v)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {n: p.detach() for n, p in zip(self._names, self._ema)}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        missing = sorted(set(self._names) - set(state))
+        if missing:
+            raise ValueError(f"EMA state lacks {len(missing)} parameters, e.g. {missing[:5]}")
+        with torch.no_grad():
+            for n, p in zip(self._names, self._ema):
+                p.copy_(state[n])
+
+
+class StepBatches:
+    """Batch indices laid out so that training does not depend on the number of processes.
+
+    Each epoch is a seeded permutation of the samples, cut into global batches of
+    batch_size * grad_accum * world_size. Within a global batch, micro-batch m of rank r takes slice
+    (m * world + r); a single process with the same global batch sees the same samples per step.
+    """
+
+    def __init__(
+        self, num_samples: int, batch_size: int, grad_accum: int, world_size: int, rank: int, seed: int
+    ) -> None:
+        self.num_samples = num_samples
+        self.batch_size, self.grad_accum = batch_size, grad_accum
+        self.world_size, self.rank, self.seed = world_size, rank, seed
+        self.global_batch = batch_size * grad_accum * world_size
+        if num_samples < self.global_batch:
+            raise ValueError(
+                f"the training set has {num_samples} samples, fewer than one global batch of "
+                f"{self.global_batch} (batch_size {batch_size} x grad_accum {grad_accum} x world {world_size})"
+            )
+
+    @property
+    def steps_per_epoch(self) -> int:
+        return self.num_samples // self.global_batch
+
+    def epoch_order(self, epoch: int) -> torch.Tensor:
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
+        return torch.randperm(self.num_samples, generator=g)
+
+    def micro_batches(self, epoch: int, start_step: int = 0) -> Iterator[list[int]]:
+        order = self.epoch_order(epoch)
+        for step in range(start_step, self.steps_per_epoch):
+            base = step * self.global_batch
+            for m in range(self.grad_accum):
+                off = base + (m * self.world_size + self.rank) * self.batch_size
+                yield order[off : off + self.batch_size].tolist()
+
+    def global_slot(self, micro: int) -> int:
+        """Offset of this rank's micro-batch inside the global batch (to slice per-step noise)."""
+        return (micro * self.world_size + self.rank) * self.batch_size
+
+
+class _IndexBatches(torch.utils.data.Sampler[list[int]]):
+    def __init__(self, batches: StepBatches, epoch: int, start_step: int) -> None:
+        self.batches, self.epoch, self.start_step = batches, epoch, start_step
+
+    def __iter__(self) -> Iterator[list[int]]:
+        return self.batches.micro_batches(self.epoch, self.start_step)
+
+    def __len__(self) -> int:
+        return (self.batches.steps_per_epoch - self.start_step) * self.batches.grad_accum

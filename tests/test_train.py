@@ -1,0 +1,300 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from deco.checkpoint import CheckpointError, load_model, load_with_adapter, save_checkpoint
+from deco.config import get_preset
+from deco.data.synthetic import write_synthetic_deco50
+from deco.model import DECO, is_plugin_parameter
+from deco.train.trainer import latest_checkpoint
+
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+FAST = ["--set", "augment=false", "--set", "num_workers=0", "--no-progress", "--device", "cpu"]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("data") / "d50"
+    write_synthetic_deco50(root, [14, 12, 16, 10], tasks=[0, 1, 0, 1], height=48, width=64)
+    return root
+
+
+def deco(*args: str, check: bool = True, timeout: float = 300) -> subprocess.CompletedProcess:
+    r = subprocess.run(
+        [sys.executable, "-m", "deco", *args], capture_output=True, text=True, env=ENV, timeout=timeout
+    )
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+def weights(run: Path) -> dict[str, torch.Tensor]:
+    return load_file(str(latest_checkpoint(run) / "training_state" / "weights.safetensors"))
+
+
+def test_cli_trains_debug_preset_and_writes_a_usable_run(dataset, tmp_path):
+    run = tmp_path / "run"
+    deco(
+        "train",
+        "--preset",
+        "debug",
+        "--data",
+        str(dataset),
+        "--out",
+        str(run),
+        "--steps",
+        "6",
+        "--set",
+        "val_every=3",
+        *FAST,
+    )
+    for name in ("config.json", "stats.json", "metrics.jsonl", "loss.png", "best/model.safetensors"):
+        assert (run / name).exists(), name
+    assert list((run / "tb").iterdir())
+    cfg = json.loads((run / "config.json").read_text())
+    assert set(cfg["train_episodes"]).isdisjoint(cfg["val_episodes"]) and cfg["val_episodes"]
+    metrics = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert any("val/l1_per_chunk_step" in m and len(m["val/l1_per_chunk_step"]) == 8 for m in metrics)
+    from deco.policy import DecoPolicy
+
+    policy = DecoPolicy.from_checkpoint(latest_checkpoint(run))
+    assert policy.checkpoint_config["data"]["cameras"] == ["left", "right"]
+
+
+def test_overfitting_one_batch_lowers_the_loss_tenfold(dataset):
+    from deco.data import ChunkDataset, open_dataset
+    from deco.data.stats import compute_stats
+    from deco.policy import DecoPolicy
+    from deco.train.optim import make_optimizer
+
+    torch.manual_seed(0)
+    src = open_dataset(dataset)
+    preset = get_preset("debug")
+    ds = ChunkDataset(src, [0], preset.model.chunk_size, image_size=preset.model.image_size)
+    batch = torch.utils.data.default_collate([ds[i] for i in (0, 5, 9, 13)])
+    policy = DecoPolicy(DECO(preset.model), compute_stats(src))
+    opt = make_optimizer(list(policy.parameters()), preset.train.__class__(lr=1e-3, lr_min=1e-6))
+    g = torch.Generator().manual_seed(0)
+    noise, t = torch.randn(4, 8, 28, generator=g), torch.rand(4, generator=g)
+    losses = []
+    for _ in range(200):
+        loss, _ = policy.compute_loss(batch, noise=noise, t=t)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < losses[0] / 10, (losses[0], losses[-1])
+
+
+@pytest.fixture(scope="module")
+def vision_base(dataset, tmp_path_factory) -> Path:
+    """A stand-in for a trained vision checkpoint (non-zero head, so gradients reach the adapter)."""
+    from deco.data import open_dataset
+    from deco.data.stats import compute_stats
+
+    torch.manual_seed(0)
+    vision = DECO(get_preset("debug").model)
+    with torch.no_grad():
+        vision.final.weight.normal_(std=0.05)
+    path = tmp_path_factory.mktemp("base") / "vision"
+    save_checkpoint(path, vision, stats=compute_stats(open_dataset(dataset)), preset="debug")
+    return path
+
+
+def test_two_gloo_processes_match_one_process_with_the_same_global_batch(dataset, vision_base, tmp_path):
+    # The plug-in stage keeps the trunk's BatchNorm frozen, so per-process batch statistics (CPU has no
+    # SyncBatchNorm) do not enter; what is compared is DDP's gradient averaging and the batch layout.
+    common = [
+        "--preset",
+        "debug-p",
+        "--init-from",
+        str(vision_base),
+        "--data",
+        str(dataset),
+        "--steps",
+        "3",
+        "--set",
+        "ema_decay=0",
+        "--set",
+        "val_fraction=0",
+        "--set",
+        "warmup_steps=1",
+        "--lr",
+        "1e-3",
+        *FAST,
+    ]
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torch.distributed.run",
+            "--standalone",
+            "--nproc_per_node",
+            "2",
+            "-m",
+            "deco",
+            "train",
+            "--out",
+            str(tmp_path / "ddp"),
+            "--batch-size",
+            "2",
+            *common,
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "weights equal on all 2 processes" in r.stdout
+    deco("train", "--out", str(tmp_path / "single"), "--batch-size", "4", *common)
+    assert json.loads((tmp_path / "ddp" / "config.json").read_text())["world_size"] == 2
+    a, b = weights(tmp_path / "ddp"), weights(tmp_path / "single")
+    init = load_file(str(vision_base / "model.safetensors"))
+    moved = max(b[k].abs().max().item() for k in b if "_ad.up." in k)
+    assert moved > 1e-4  # the adapters trained
+    assert all(torch.equal(a[k], init[k]) for k in init)
+    worst = max((a[k] - b[k]).abs().max().item() for k in a)
+    assert worst < 1e-5, worst
+
+
+def test_resume_equals_uninterrupted_training(dataset, tmp_path):
+    common = [
+        "--preset",
+        "debug",
+        "--data",
+        str(dataset),
+        "--steps",
+        "4",
+        "--set",
+        "save_every=2",
+        "--set",
+        "val_fraction=0",
+        "--set",
+        "keep_last=5",
+        *FAST,
+    ]
+    deco("train", "--out", str(tmp_path / "full"), *common)
+    deco("train", "--out", str(tmp_path / "cut"), *common)
+    import shutil
+
+    shutil.rmtree(tmp_path / "cut" / "checkpoints" / "step_0000004")  # as if the run died after step 2
+    assert latest_checkpoint(tmp_path / "cut").name == "step_0000002"
+    deco("train", "--resume", str(tmp_path / "cut"), *FAST)
+    a, b = weights(tmp_path / "full"), weights(tmp_path / "cut")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    ema_a = load_file(str(latest_checkpoint(tmp_path / "full") / "model.safetensors"))
+    ema_b = load_file(str(latest_checkpoint(tmp_path / "cut") / "model.safetensors"))
+    assert all(torch.equal(ema_a[k], ema_b[k]) for k in ema_a)
+
+
+def test_plugin_stage_trains_only_the_adapter(dataset, vision_base, tmp_path):
+    run = tmp_path / "plugin"
+    deco(
+        "train",
+        "--preset",
+        "debug-p",
+        "--data",
+        str(dataset),
+        "--out",
+        str(run),
+        "--steps",
+        "3",
+        "--init-from",
+        str(vision_base),
+        "--lr",
+        "1e-3",
+        "--set",
+        "warmup_steps=1",
+        *FAST,
+    )
+    trained = weights(run)
+    base = load_file(str(vision_base / "model.safetensors"))
+    for k, v in base.items():  # every base parameter and BatchNorm buffer, bit for bit
+        assert torch.equal(trained[k], v), k
+    fresh = DECO(get_preset("debug-p").model).state_dict()
+    changed = [k for k in trained if k not in base and not torch.equal(trained[k], fresh[k])]
+    assert changed and all(is_plugin_parameter(k) for k in changed)
+    model, _, _ = load_with_adapter(vision_base, run / "adapter")
+    ema = load_file(str(latest_checkpoint(run) / "model.safetensors"))
+    assert torch.equal(
+        model.state_dict()["blocks.0.act_mlp_ad.up.weight"], ema["blocks.0.act_mlp_ad.up.weight"]
+    )
+    other = tmp_path / "other"
+    save_checkpoint(
+        other, DECO(get_preset("debug").model), stats=json.loads((run / "stats.json").read_text())
+    )
+    with pytest.raises(CheckpointError, match="refusing"):
+        load_with_adapter(other, run / "adapter")
+
+
+def _start(run: Path, dataset: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "deco",
+            "train",
+            "--preset",
+            "debug",
+            "--data",
+            str(dataset),
+            "--out",
+            str(run),
+            "--steps",
+            "100000",
+            "--set",
+            "val_fraction=0",
+            *FAST,
+            *extra,
+        ],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for(pred, timeout=120.0):
+    end = time.time() + timeout
+    while time.time() < end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_sigterm_writes_a_checkpoint_and_exits_cleanly(dataset, tmp_path):
+    run = tmp_path / "run"
+    p = _start(run, dataset)
+    assert _wait_for(lambda: (run / "metrics.jsonl").is_file() and (run / "metrics.jsonl").stat().st_size > 0)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err[-2000:]
+    ck = latest_checkpoint(run)
+    state = json.loads((ck / "training_state" / "state.json").read_text())
+    assert state["progress"]["reason"] == "signal" and state["progress"]["step"] >= 1
+    load_model(ck)
+
+
+def test_sigkill_while_checkpointing_leaves_the_previous_checkpoint_loadable(dataset, tmp_path):
+    run = tmp_path / "run"
+    p = _start(run, dataset, "--set", "save_every=1", "--set", "keep_last=2")
+    ckpts = run / "checkpoints"
+    assert _wait_for(lambda: len(list(ckpts.glob("step_*"))) >= 1)
+    # kill while the next checkpoint is being staged
+    _wait_for(lambda: any(ckpts.glob(".*tmp")), timeout=30)
+    p.send_signal(signal.SIGKILL)
+    p.communicate(timeout=60)
+    ck = latest_checkpoint(run)
+    assert ck is not None
+    model, _, _ = load_model(ck)
+    load_file(str(ck / "training_state" / "optimizer.safetensors"))
