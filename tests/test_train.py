@@ -80,8 +80,11 @@ def test_overfitting_one_batch_lowers_the_loss_tenfold(dataset):
     preset = get_preset("debug")
     ds = ChunkDataset(src, [0], preset.model.chunk_size, image_size=preset.model.image_size)
     batch = torch.utils.data.default_collate([ds[i] for i in (0, 5, 9, 13)])
-    policy = DecoPolicy(DECO(preset.model), compute_stats(src))
-    opt = make_optimizer(list(policy.parameters()), preset.train.__class__(lr=1e-3, lr_min=1e-6))
+    model = DECO(preset.model)
+    model.img_tokens.trunk.requires_grad_(False)  # keeps the test fast; the transformer must still fit
+    policy = DecoPolicy(model, compute_stats(src))
+    params = [p for p in policy.parameters() if p.requires_grad]
+    opt = make_optimizer(params, preset.train.__class__(lr=1e-3, lr_min=1e-6))
     g = torch.Generator().manual_seed(0)
     noise, t = torch.randn(4, 8, 28, generator=g), torch.rand(4, generator=g)
     losses = []

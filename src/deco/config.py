@@ -167,9 +167,12 @@ _D50_TRAIN = TrainConfig(lr_min=5e-6)
 _PLUGIN_TRAIN = TrainConfig(stage="plugin", lr_min=5e-6)
 _SCRATCH_TRAIN = TrainConfig(stage="scratch", lr_min=5e-6)
 
-# CPU-sized: a ResNet-18 trunk on 128x128 views, 4 blocks of width 256.
-_SMALL = dict(image_size=(128, 128), backbone="resnet18", dim=256, heads=4, depth=4, num_tasks=4)
-_SMALL_TRAIN = dict(lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500)
+# CPU-sized: a ResNet-18 trunk on 96x128 views (DECO-Sim's 240x320 cameras scaled, same aspect),
+# 4 blocks of width 256; 3x4 image tokens per view.
+_SMALL = dict(image_size=(96, 128), backbone="resnet18", dim=256, heads=4, depth=4, num_tasks=4)
+_SMALL_TRAIN = dict(
+    lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500, resize="resize"
+)
 # Tiny, for tests.
 _DEBUG = dict(image_size=(64, 64), backbone="resnet18", dim=64, heads=2, depth=2, chunk_size=8, num_tasks=2)
 _DEBUG_TRAIN = dict(batch_size=2, warmup_steps=2, val_every=50, save_every=50, num_workers=0, log_every=1)

@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import torch
 
-from deco.constants import ACTION, OBS_STATE, OBS_TACTILE
+from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE
 
 NormMode = Literal["mean_std", "min_max"]
 _EPS = 1e-8
@@ -33,7 +33,9 @@ def _vector(stats: Mapping[str, Any], feature: str, field: str, dim: int) -> tor
         raise KeyError(f"statistics for {feature!r} have no {field!r}; fields: {sorted(entry)}")
     v = torch.as_tensor(entry[field], dtype=torch.float32).reshape(-1)
     if v.numel() != dim:
-        raise ValueError(f"statistics for {feature!r}.{field} have {v.numel()} values, the model expects {dim}")
+        raise ValueError(
+            f"statistics for {feature!r}.{field} have {v.numel()} values, the model expects {dim}"
+        )
     if not torch.isfinite(v).all():
         raise ValueError(f"statistics for {feature!r}.{field} contain NaN or inf")
     return v
@@ -77,8 +79,12 @@ class Normalizer(torch.nn.Module):
             if key not in stats or "max" not in stats[key]:
                 raise KeyError(f"statistics have no tactile maximum for {key!r}; entries: {sorted(stats)}")
             m = float(stats[key]["max"])
-            if not m > 0:
-                raise ValueError(f"tactile maximum for {key!r} must be positive, got {m}")
+            if m < 0 or m != m:
+                raise ValueError(f"tactile maximum for {key!r} must be >= 0, got {m}")
+            if m == 0:
+                # A sensor that nothing touched in the training data: scale by the sensor's raw range
+                # (the Inspire hand reports 0-4095), so that touch at inference is not saturated.
+                m = float(stats[key].get("raw_max", INSPIRE_HAND.max_raw))
             tac_max.append(m)
         self.register_buffer("tactile_max", torch.tensor(tac_max, dtype=torch.float32), persistent=False)
         self.stats = {k: v for k, v in stats.items()}

@@ -19,7 +19,7 @@ class RunLogger:
         if not enabled:
             return
         out.mkdir(parents=True, exist_ok=True)
-        self._metrics = open(out / "metrics.jsonl", "a")
+        self._metrics = open(out / "metrics.jsonl", "a")  # noqa: SIM115 (open for the whole run)
         from torch.utils.tensorboard import SummaryWriter
 
         self._tb = SummaryWriter(str(out / "tb"))

@@ -49,10 +49,14 @@ class EMA:
         ema = dict(self.module.named_parameters())
         self._ema = [ema[n] for n in self._names]
 
+    def decay_at(self, step: int) -> float:
+        # Warm-up of the decay, (1 + n) / (10 + n): short runs are not dominated by the initial weights.
+        return min(self.decay, (1 + step) / (10 + step))
+
     @torch.no_grad()
-    def update(self, module: nn.Module) -> None:
+    def update(self, module: nn.Module, step: int) -> None:
         live = dict(module.named_parameters())
-        torch._foreach_lerp_(self._ema, [live[n].detach() for n in self._names], 1 - self.decay)
+        torch._foreach_lerp_(self._ema, [live[n].detach() for n in self._names], 1 - self.decay_at(step))
 
     @torch.no_grad()
     def sync_frozen(self, module: nn.Module) -> None:

@@ -314,7 +314,7 @@ class Trainer:
         self.optimizer.zero_grad(set_to_none=True)
         self.scheduler.step()
         if self.ema is not None:
-            self.ema.update(self.policy)
+            self.ema.update(self.policy, self.step)
         self.step += 1
         return total
 

@@ -1,0 +1,202 @@
+"""The dataset training reads: one sample per frame, with the action chunk that starts there.
+
+Sample i of a `ChunkDataset` is frame f of episode e (in the order of `episodes`):
+
+    observation.images.<cam>   uint8 [3,H,W]   letterboxed (grey 128) or resized; augmented if asked
+    observation.state          float32 [S]
+    observation.tactile.<s>    float32 [K]     raw values (the Normalizer scales them on the device)
+    task_index                 int64 []
+    action                     float32 [T,A]   frames f .. f+T-1, past the end padded with the last action
+    action_is_pad              bool [T]        True on the padded steps
+    episode_index, frame_index int64 []
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from deco.constants import ACTION, ACTION_IS_PAD, OBS_STATE, TASK_INDEX, image_key, tactile_key
+from deco.data.errors import DatasetError, SkippedEpisode
+from deco.data.source import EpisodeSource
+from deco.data.transforms import ResizeMode, augment_views, prepare_image
+
+TACTILE_MEMORY_LIMIT = 4 * 1024**3  # bytes: above this, taxels are read per sample instead of held
+
+
+def split_episodes(
+    num_episodes: int, val_fraction: float = 0.1, seed: int = 42
+) -> tuple[list[int], list[int]]:
+    """Deterministic train/validation split by episode: disjoint, sorted, at least one training episode.
+
+    The validation set has round(val_fraction * num_episodes) episodes (at least one when val_fraction > 0
+    and there are two or more episodes); it is empty when val_fraction == 0.
+    """
+    if num_episodes < 1:
+        raise ValueError(f"need at least one episode to split, got {num_episodes}")
+    if not 0.0 <= val_fraction < 1.0:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    n_val = 0
+    if val_fraction > 0 and num_episodes > 1:
+        n_val = min(num_episodes - 1, max(1, round(val_fraction * num_episodes)))
+    order = np.random.default_rng(seed).permutation(num_episodes)
+    return sorted(int(i) for i in order[n_val:]), sorted(int(i) for i in order[:n_val])
+
+
+class ChunkDataset(torch.utils.data.Dataset):
+    """Every frame of `episodes` of `source`, as training samples (see the module docstring).
+
+    State, action and task arrays of the episodes are loaded once, at construction; taxels too while
+    they fit in `TACTILE_MEMORY_LIMIT` (as uint16 when they are integers, as raw sensors report them),
+    otherwise they are read per sample. Images are decoded per sample by the source, whose decoders are
+    opened per worker process. Augmentation draws from a generator seeded by (seed, epoch, index), so a
+    sample's augmentation is reproducible; call `set_epoch` before each epoch (with non-persistent
+    workers, or persistent ones re-created per epoch) to vary it.
+    """
+
+    def __init__(
+        self,
+        source: EpisodeSource,
+        episodes: Sequence[int],
+        chunk_size: int,
+        *,
+        image_size: tuple[int, int] = (256, 256),
+        resize: ResizeMode = "letterbox",
+        augment: bool = False,
+        seed: int = 0,
+        tactile_in_memory: bool | None = None,
+    ) -> None:
+        if chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+        if resize not in ("letterbox", "resize"):
+            raise ValueError(f"unknown resize mode {resize!r}; choose 'letterbox' or 'resize'")
+        bad = [e for e in episodes if not 0 <= e < source.num_episodes]
+        if bad:
+            raise ValueError(f"episodes {bad[:5]} out of range: the dataset has {source.num_episodes}")
+        self.source = source
+        self.chunk_size = chunk_size
+        self.image_size = tuple(image_size)
+        self.resize = resize
+        self.augment = augment
+        self.seed = seed
+        self.epoch = 0
+        self.skipped: list[SkippedEpisode] = []
+        taxel_bytes = sum(source.taxels.values()) * 4 * sum(source.episode_lengths[e] for e in episodes)
+        self.tactile_in_memory = (
+            taxel_bytes <= TACTILE_MEMORY_LIMIT if tactile_in_memory is None else tactile_in_memory
+        )
+        self.episodes: list[int] = []
+        self._state: list[np.ndarray] = []
+        self._action: list[np.ndarray] = []
+        self._task: list[np.ndarray] = []
+        self._tactile: list[dict[str, np.ndarray]] = []
+        for ep in episodes:
+            try:
+                arrays = source.episode_arrays(ep)
+            except DatasetError as err:
+                if not source.skip_bad:
+                    raise
+                self.skipped.append(SkippedEpisode(source.episode_names[ep], str(err)))
+                continue
+            self.episodes.append(int(ep))
+            self._state.append(arrays[OBS_STATE])
+            self._action.append(arrays[ACTION])
+            self._task.append(arrays[TASK_INDEX])
+            if self.tactile_in_memory:
+                self._tactile.append({s: _compact(arrays[tactile_key(s)]) for s in source.tactile_sensors})
+        if not self.episodes:
+            raise ValueError("no episodes to sample from")
+        lengths = np.array([len(s) for s in self._state])
+        self._ends = np.cumsum(lengths)  # sample i is in episode position searchsorted(ends, i, "right")
+        self._starts = self._ends - lengths
+
+    def __len__(self) -> int:
+        return int(self._ends[-1])
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def locate(self, index: int) -> tuple[int, int]:
+        """(position in `episodes`, frame) of sample `index`."""
+        if not 0 <= index < len(self):
+            raise IndexError(f"sample {index} out of range for {len(self)} samples")
+        pos = int(np.searchsorted(self._ends, index, side="right"))
+        return pos, int(index - self._starts[pos])
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        pos, frame = self.locate(int(index))
+        ep = self.episodes[pos]
+        src = self.source
+        views = src.read_images(ep, frame, fit=self.image_size, fit_mode=self.resize)
+        images = torch.stack(
+            [
+                torch.from_numpy(
+                    np.require(prepare_image(views[c], self.image_size, self.resize), requirements="W")
+                ).permute(2, 0, 1)
+                for c in src.cameras
+            ]
+        )  # [V,3,H,W] uint8
+        if self.augment:
+            gen = torch.Generator().manual_seed(self._sample_seed(int(index)))
+            images = augment_views(images, gen)
+        action = self._action[pos]
+        n = len(action)
+        steps = np.arange(frame, frame + self.chunk_size)
+        is_pad = steps >= n
+        sample: dict[str, torch.Tensor] = {
+            image_key(c): images[v].contiguous() for v, c in enumerate(src.cameras)
+        }
+        sample[OBS_STATE] = torch.from_numpy(self._state[pos][frame].copy())
+        if self.tactile_in_memory:
+            for s, t in self._tactile[pos].items():
+                sample[tactile_key(s)] = torch.from_numpy(t[frame].astype(np.float32))
+        else:
+            for s, t in src.read_tactile(ep, frame).items():
+                sample[tactile_key(s)] = torch.from_numpy(np.array(t, dtype=np.float32))
+        sample[TASK_INDEX] = torch.tensor(int(self._task[pos][frame]), dtype=torch.int64)
+        sample[ACTION] = torch.from_numpy(action[np.minimum(steps, n - 1)])
+        sample[ACTION_IS_PAD] = torch.from_numpy(is_pad)
+        sample["episode_index"] = torch.tensor(ep, dtype=torch.int64)
+        sample["frame_index"] = torch.tensor(frame, dtype=torch.int64)
+        return sample
+
+    def _sample_seed(self, index: int) -> int:
+        return int(
+            np.random.SeedSequence([self.seed, self.epoch, index]).generate_state(1, dtype=np.uint64)[0] >> 1
+        )
+
+    def sample_weights(self, task_weights: Mapping[int, float]) -> torch.Tensor:
+        """Per-sample weights for `WeightedRandomSampler` under which task t is drawn with probability
+        proportional to task_weights[t] (frames within a task equally likely)."""
+        tasks = np.concatenate(self._task)
+        present = sorted(set(tasks.tolist()))
+        missing = [t for t in present if t not in task_weights]
+        if missing:
+            raise ValueError(f"task_weights has no weight for tasks {missing}; tasks present: {present}")
+        if any(task_weights[t] < 0 for t in present):
+            raise ValueError(f"task weights must be >= 0, got {dict(task_weights)}")
+        counts = {t: int((tasks == t).sum()) for t in present}
+        w = np.array([task_weights[t] / counts[t] for t in tasks.tolist()], dtype=np.float64)
+        if not w.sum() > 0:
+            raise ValueError("all task weights are zero")
+        return torch.from_numpy(w)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "episodes": len(self.episodes),
+            "samples": len(self),
+            "chunk_size": self.chunk_size,
+            "image_size": list(self.image_size),
+            "tactile_in_memory": self.tactile_in_memory,
+            "skipped": [str(s) for s in self.skipped],
+        }
+
+
+def _compact(t: np.ndarray) -> np.ndarray:
+    """uint16 when the taxels are integers in 0..65535 (raw sensor counts), float32 otherwise."""
+    if t.size and t.min() >= 0 and t.max() <= 65535 and np.array_equal(t, np.round(t)):
+        return t.astype(np.uint16)
+    return t.astype(np.float32)

@@ -1,0 +1,71 @@
+"""Image preparation shared by training and inference: letterbox / resize, and training augmentation.
+
+Images stay uint8 until they reach the model's device; scaling to [0,1] and ImageNet normalisation
+belong to the model side.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+ResizeMode = Literal["letterbox", "resize"]
+LETTERBOX_FILL = 128  # grey, as the reference pads
+
+
+def letterbox(image: np.ndarray, size: tuple[int, int], fill: int = LETTERBOX_FILL) -> np.ndarray:
+    """Scale uint8 [H,W,3] to fit `size` = (height, width) keeping its aspect ratio; pad the rest grey,
+    centred. Bilinear (antialiased) resampling."""
+    from PIL import Image
+
+    th, tw = size
+    h, w = image.shape[:2]
+    if (h, w) == (th, tw):
+        return image
+    scale = min(th / h, tw / w)
+    nh, nw = max(1, round(h * scale)), max(1, round(w * scale))
+    resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))
+    out = np.full((th, tw, 3), fill, dtype=np.uint8)
+    top, left = (th - nh) // 2, (tw - nw) // 2
+    out[top : top + nh, left : left + nw] = resized
+    return out
+
+
+def resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Plain bilinear resize of uint8 [H,W,3] to `size` = (height, width), ignoring the aspect ratio."""
+    from PIL import Image
+
+    if image.shape[:2] == tuple(size):
+        return image
+    return np.array(Image.fromarray(image).resize((size[1], size[0]), Image.BILINEAR))
+
+
+def prepare_image(image: np.ndarray, size: tuple[int, int], mode: ResizeMode = "letterbox") -> np.ndarray:
+    if mode == "letterbox":
+        return letterbox(image, size)
+    if mode == "resize":
+        return resize(image, size)
+    raise ValueError(f"unknown resize mode {mode!r}; choose 'letterbox' or 'resize'")
+
+
+def augment_views(views, generator):  # type: ignore[no-untyped-def]
+    """The reference's training augmentation on uint8 views [V,3,H,W], with the same random parameters
+    for every view: with p 0.5 colour jitter (brightness 0.7-1.3, contrast 0.8-1.2, saturation 0.8-1.2,
+    applied in a random order, as torchvision's ColorJitter does), then with p 0.5 a 5x5 Gaussian blur
+    with sigma in [0.1, 2]."""
+    import torch
+    from torchvision.transforms.v2 import functional as F
+
+    def uniform(lo: float, hi: float) -> float:
+        return lo + (hi - lo) * float(torch.rand((), generator=generator))
+
+    if float(torch.rand((), generator=generator)) < 0.5:
+        factors = [uniform(0.7, 1.3), uniform(0.8, 1.2), uniform(0.8, 1.2)]
+        ops = [F.adjust_brightness, F.adjust_contrast, F.adjust_saturation]
+        for i in torch.randperm(3, generator=generator).tolist():
+            views = ops[i](views, factors[i])
+    if float(torch.rand((), generator=generator)) < 0.5:
+        sigma = uniform(0.1, 2.0)
+        views = F.gaussian_blur(views, kernel_size=[5, 5], sigma=[sigma, sigma])
+    return views

@@ -1,0 +1,115 @@
+"""Evaluation reports: success rate with its Wilson 95% interval, per-stage success, failure kinds.
+
+`write_report` writes `eval_info.json` (machine-readable: the summary and every episode) and
+`summary.md` (the same table `deco eval` prints) into one folder, each atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import uuid
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from deco.eval.rollout import EpisodeResult
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95% by default); (0, 1) when n == 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must be in [0, {n}], got {successes}")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarize(results: Sequence[EpisodeResult], task: str) -> dict[str, Any]:
+    """Aggregate episode results into a JSON-able summary with a printable `table`."""
+    n = len(results)
+    wins = sum(r.success for r in results)
+    lo, hi = wilson_interval(wins, n)
+    stages = results[0].stages if results else ()
+    per_stage = []
+    for i, name in enumerate(stages):
+        k = sum(r.stage > i for r in results)
+        s_lo, s_hi = wilson_interval(k, n)
+        per_stage.append(
+            {"stage": i + 1, "name": name, "reached": k, "rate": k / n if n else 0.0, "ci95": [s_lo, s_hi]}
+        )
+    failures = Counter(r.failure for r in results if r.failure is not None)
+    summary = {
+        "task": task,
+        "episodes": n,
+        "successes": wins,
+        "success_rate": wins / n if n else 0.0,
+        "ci95": [lo, hi],
+        "per_stage": per_stage,
+        "failures": dict(sorted(failures.items())),
+        "mean_steps": sum(r.steps for r in results) / n if n else 0.0,
+        "mean_seconds": sum(r.seconds for r in results) / n if n else 0.0,
+    }
+    summary["table"] = format_table(summary)
+    return summary
+
+
+def format_table(summary: Mapping[str, Any]) -> str:
+    """A Markdown table: overall success, each stage, and the failure kinds."""
+    lo, hi = summary["ci95"]
+    n = summary["episodes"]
+    lines = [
+        f"## {summary['task']}: {summary['successes']}/{n} successful episodes",
+        "",
+        "| measure | count | rate | Wilson 95% CI |",
+        "|---|---|---|---|",
+        f"| success | {summary['successes']}/{n} | {summary['success_rate']:.1%} | [{lo:.1%}, {hi:.1%}] |",
+    ]
+    for s in summary["per_stage"]:
+        a, b = s["ci95"]
+        lines.append(
+            f"| stage {s['stage']} ({s['name']}) | {s['reached']}/{n} | {s['rate']:.1%} | [{a:.1%}, {b:.1%}] |"
+        )
+    for kind, count in summary["failures"].items():
+        lines.append(f"| failure: {kind} | {count}/{n} | {count / n:.1%} | |")
+    lines.append(
+        f"\nmean episode length {summary['mean_steps']:.1f} steps, {summary['mean_seconds']:.2f} s wall time"
+    )
+    return "\n".join(lines)
+
+
+def write_report(
+    results: Sequence[EpisodeResult],
+    out_dir: str | Path,
+    *,
+    task: str,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Path]:
+    """Write eval_info.json and summary.md into `out_dir`; returns their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results, task)
+    info = {
+        **dict(extra or {}),
+        "summary": {k: v for k, v in summary.items() if k != "table"},
+        "episodes": [r.to_json() for r in results],
+    }
+    paths = {"eval_info": out / "eval_info.json", "summary": out / "summary.md"}
+    _atomic_write_text(paths["eval_info"], json.dumps(info, indent=2))
+    _atomic_write_text(paths["summary"], summary["table"] + "\n")
+    return paths
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -1,0 +1,73 @@
+"""`deco sim expert` and `deco sim record`: run the scripted experts, record their demonstrations."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    sim = subparsers.add_parser("sim", help="DECO-Sim: scripted experts and demonstration recording")
+    verbs = sim.add_subparsers(dest="sim_verb", metavar="SIM_VERB", required=True)
+
+    p = verbs.add_parser("expert", help="run a task's scripted expert and print its success rate")
+    p.add_argument("--task", required=True, help="task name (pick_place, lid_press)")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
+    p.add_argument("--render", action="store_true", help="render the cameras too (slower; same physics)")
+    p.add_argument(
+        "--video-dir", default=None, help="write the first episodes' videos here (implies --render)"
+    )
+    p.add_argument("--n-videos", type=int, default=2)
+    p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes")
+    p.add_argument("--out", default=None, help="also write eval_info.json and the summary here")
+    p.set_defaults(func=_expert)
+
+    p = verbs.add_parser("record", help="record successful expert demonstrations")
+    p.add_argument("--task", required=True, help="task name (pick_place, lid_press)")
+    p.add_argument("--episodes", type=int, required=True, help="number of successful episodes to keep")
+    p.add_argument("--out", required=True, help="output folder (DECO-50 layout) or LeRobot dataset root")
+    p.add_argument("--format", choices=("deco50", "lerobot"), default="deco50")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--image-size", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_record)
+
+
+def _expert(args: argparse.Namespace) -> int:
+    from deco.eval.report import summarize, write_report
+    from deco.eval.rollout import expert_factory, run_episodes
+
+    results = run_episodes(
+        expert_factory,
+        args.task,
+        args.episodes,
+        args.seed,
+        workers=args.workers,
+        video_dir=args.video_dir,
+        n_videos=args.n_videos,
+        render=bool(args.render or args.video_dir),
+    )
+    summary = summarize(results, args.task)
+    if args.out:
+        write_report(
+            results, args.out, task=args.task, extra={"policy": "scripted expert", "seed": args.seed}
+        )
+    print(summary["table"])
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    from deco.sim.record import record_demos
+
+    summary = record_demos(
+        args.task,
+        args.episodes,
+        args.out,
+        fmt=args.format,
+        seed=args.seed,
+        image_size=tuple(args.image_size),
+        overwrite=args.overwrite,
+    )
+    print(json.dumps(summary, indent=2))
+    return 0

@@ -1,0 +1,187 @@
+"""`DecoSimEnv`: gymnasium-style reset/step over a DECO-Sim task, observations keyed like the datasets.
+
+    obs = {"observation.images.left": uint8 [H, W, 3], "observation.images.right": uint8 [H, W, 3],
+           "observation.state": float32 [28], "observation.tactile.left": float32 [1062],
+           "observation.tactile.right": float32 [1062], "task_index": int}
+    info = {"success": bool, "stage": int, "stages": tuple[str, ...], "failure": str | None, "step": int}
+
+Actions are 28-D joint-position targets in `deco.constants.JOINT_NAMES` order, clipped to the joint
+ranges, held for one 30 Hz control step (several physics substeps). Rendering is offscreen; on Linux
+`deco.sim` selects `MUJOCO_GL=egl` unless the variable is already set. Shadows, reflections and
+multisampling are off so that both cameras render in a few milliseconds on a CPU.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from deco.constants import (
+    ACTION_DIM,
+    CAMERAS,
+    JOINT_NAMES,
+    OBS_STATE,
+    TACTILE_SENSORS,
+    TASK_INDEX,
+    image_key,
+    tactile_key,
+)
+from deco.sim.robot import PHYSICS_STEPS_PER_CONTROL, home_action, joint_ranges
+from deco.sim.tactile import TactileHands
+from deco.sim.tasks import Task, get_task
+
+DEFAULT_IMAGE_SIZE = (240, 320)  # (H, W); letterboxed to the model's square input later
+_SETTLE_STEPS = 30  # physics steps after a reset so that objects rest on the table
+
+
+def _load_triton_before_gl() -> None:
+    """Load triton's native library (it bundles its own LLVM) before the first GL context exists.
+
+    Software EGL (Mesa llvmpipe) loads the system LLVM; if triton's LLVM is loaded after it, as happens
+    when a torch policy is built after the environment (torch._dynamo imports triton), the process
+    crashes with a segmentation fault. Loaded in the other order, both work.
+    """
+    import contextlib
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is None:
+        return
+    with contextlib.suppress(Exception):  # a broken triton install only matters to code that uses it
+        import triton  # noqa: F401
+
+
+class DecoSimEnv:
+    """One simulated episode at a time; `reset(seed)` then `step(action)` until terminated or truncated."""
+
+    def __init__(
+        self,
+        task: str | Task,
+        *,
+        image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE,
+        render: bool = True,
+        seed: int | None = None,
+        max_steps: int | None = None,
+    ) -> None:
+        self.task = get_task(task) if isinstance(task, str) else task
+        self.model = mujoco.MjModel.from_xml_string(self.task.scene_xml())
+        self.data = mujoco.MjData(self.model)
+        self.task.bind(self.model)
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.max_steps = int(max_steps or self.task.max_steps)
+        self.stages = tuple(self.task.stages)
+        self._joint_qadr = np.array([self.model.jnt_qposadr[self.model.joint(n).id] for n in JOINT_NAMES])
+        self._joint_dadr = np.array([self.model.jnt_dofadr[self.model.joint(n).id] for n in JOINT_NAMES])
+        self._actuators = np.array([self.model.actuator(n).id for n in JOINT_NAMES])
+        self._ranges = joint_ranges()
+        self.tactile = TactileHands(self.model, TACTILE_SENSORS)
+        self._renderer: mujoco.Renderer | None = None
+        if render:
+            _load_triton_before_gl()
+            h, w = self.image_size
+            self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, h)
+            self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, w)
+            self._renderer = mujoco.Renderer(self.model, h, w)
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                self._renderer.scene.flags[flag] = 0
+        self._rng = np.random.default_rng(seed)
+        self.steps = 0
+        self.stage = 0
+        self._needs_reset = True
+
+    # ---- gymnasium-style API ----------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> tuple[dict, dict]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        home = home_action()
+        d.qpos[self._joint_qadr] = home
+        d.ctrl[self._actuators] = home
+        self._couple_fingers()
+        self.task.reset(m, d, self._rng)
+        mujoco.mj_forward(m, d)
+        for _ in range(_SETTLE_STEPS):
+            mujoco.mj_step(m, d)
+        self.steps = 0
+        self.stage = 0
+        self._needs_reset = False
+        status = self.task.evaluate(m, d)
+        return self._observe(), self._info(status, truncated=False)
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(), and again after an episode ends")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (ACTION_DIM,):
+            raise ValueError(
+                f"action must have {ACTION_DIM} joint targets (JOINT_NAMES order), got shape {a.shape}"
+            )
+        if not np.isfinite(a).all():
+            bad = [JOINT_NAMES[i] for i in np.flatnonzero(~np.isfinite(a))]
+            raise ValueError(f"action has NaN or inf at {bad} (step {self.steps})")
+        m, d = self.model, self.data
+        d.ctrl[self._actuators] = np.clip(a, self._ranges[:, 0], self._ranges[:, 1])
+        for _ in range(PHYSICS_STEPS_PER_CONTROL):
+            mujoco.mj_step(m, d)
+        self.task.after_step(m, d)
+        self.steps += 1
+        status = self.task.evaluate(m, d)
+        self.stage = max(self.stage, status.stage)
+        terminated = status.success or status.failure is not None
+        truncated = not terminated and self.steps >= self.max_steps
+        self._needs_reset = terminated or truncated
+        return self._observe(), float(status.success), terminated, truncated, self._info(status, truncated)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> DecoSimEnv:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- observations -----------------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """Joint positions [28] in JOINT_NAMES order."""
+        return self.data.qpos[self._joint_qadr].astype(np.float32)
+
+    def render(self, camera: str) -> np.ndarray:
+        if self._renderer is None:
+            raise RuntimeError("this environment was built with render=False")
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render().copy()
+
+    def _observe(self) -> dict:
+        obs: dict = {}
+        if self._renderer is not None:
+            for cam in CAMERAS:
+                obs[image_key(cam)] = self.render(cam)
+        obs[OBS_STATE] = self.state
+        taxels = self.tactile.read(self.model, self.data)
+        for i, sensor in enumerate(TACTILE_SENSORS):
+            obs[tactile_key(sensor)] = taxels[i]
+        obs[TASK_INDEX] = int(self.task.task_index)
+        return obs
+
+    def _info(self, status, truncated: bool) -> dict:
+        failure = status.failure or ("timeout" if truncated and not status.success else None)
+        return {
+            "success": bool(status.success),
+            "stage": int(max(self.stage, status.stage)),
+            "stages": self.stages,
+            "failure": failure,
+            "step": self.steps,
+        }
+
+    def _couple_fingers(self) -> None:
+        """Put the coupled finger joints where their equality constraints want them."""
+        m, d = self.model, self.data
+        for e in range(m.neq):
+            if m.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT:
+                continue
+            j1, j2 = m.eq_obj1id[e], m.eq_obj2id[e]
+            d.qpos[m.jnt_qposadr[j1]] = m.eq_data[e, 0] + m.eq_data[e, 1] * d.qpos[m.jnt_qposadr[j2]]

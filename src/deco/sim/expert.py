@@ -1,0 +1,146 @@
+"""Scripted experts: smooth Cartesian motions through arm IK, hand open/close primitives, tactile checks.
+
+An expert is a policy with the same interface as `deco.policy.Policy` (`reset()`, `select_action(obs)`),
+so the rollout harness and the demo recorder treat it like a learned policy. It may read the simulator's
+state through the environment it was built for (where the objects are), and it reads touch from the
+observation's taxels like a policy would.
+
+A task's script is a generator: each `yield` is one 30 Hz action. Helpers such as `move` yield a
+minimum-jerk motion of both palms and hands; `select_action` advances the generator by one step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from deco.constants import (
+    LEFT_ARM_SLICE,
+    LEFT_HAND_SLICE,
+    OBS_STATE,
+    RIGHT_ARM_SLICE,
+    RIGHT_HAND_SLICE,
+    tactile_key,
+)
+from deco.sim.ik import ArmIK
+from deco.sim.robot import home_action
+from deco.sim.tactile import GAIN
+
+if TYPE_CHECKING:
+    from deco.sim.env import DecoSimEnv
+
+ARM_SLICES = {"left": LEFT_ARM_SLICE, "right": RIGHT_ARM_SLICE}
+HAND_SLICES = {"left": LEFT_HAND_SLICE, "right": RIGHT_HAND_SLICE}
+
+# Palm frame (x towards the fingers, z out of the palm) pointing down with the fingers forward.
+PALM_DOWN = np.diag([1.0, -1.0, -1.0])
+
+# Hand postures in HAND_JOINTS order (little, ring, middle, index, thumb_bend, thumb_rotation).
+HAND_OPEN = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.2])
+HAND_FLAT = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def hand_closed(fingers: float = 1.45, thumb: float = 0.7, rotation: float = 2.1) -> np.ndarray:
+    """A power grasp: the four fingers curl to `fingers`, the opposed thumb bends to `thumb`."""
+    return np.array([fingers, fingers, fingers, fingers, thumb, rotation])
+
+
+def min_jerk(s: float) -> float:
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+def rotation_about_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _slerp(r0: np.ndarray, r1: np.ndarray, s: float) -> np.ndarray:
+    """Rotation a fraction `s` of the way from r0 to r1 (geodesic)."""
+    rel = r0.T @ r1
+    angle = np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0))
+    if angle < 1e-6:
+        return r1.copy()
+    axis = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
+    axis /= max(np.linalg.norm(axis), 1e-12)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    a = s * angle
+    return r0 @ (np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k)
+
+
+def hand_force(obs: dict, side: str) -> float:
+    """Total normal force (N) the hand's pads feel, from the observation's raw taxels."""
+    return float(np.asarray(obs[tactile_key(side)]).sum()) / GAIN
+
+
+class ScriptedExpert:
+    """Base class: tracks commanded palm poses and hand postures, turns them into 28-D actions."""
+
+    def __init__(self, env: DecoSimEnv) -> None:
+        self.env = env
+        self.ik = {side: ArmIK(env.model, side) for side in ("left", "right")}
+        self.rest = home_action()
+        self.obs: dict | None = None
+        self.action = self.rest.copy()
+        self.pose: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.hand: dict[str, np.ndarray] = {}
+        self._script: Iterator[np.ndarray] | None = None
+
+    # ---- policy interface ---------------------------------------------------------------------
+    def reset(self) -> None:
+        self._script = None  # the script restarts from the next observation's posture
+
+    def select_action(self, obs: dict) -> np.ndarray:
+        self.obs = obs
+        if self._script is None:
+            # Start from the measured arms and hands; the head keeps its home posture.
+            self.action[:] = self.rest
+            self.action[:26] = np.asarray(obs[OBS_STATE], dtype=np.float64)[:26]
+            self.pose = {
+                side: self.ik[side].forward(self.action[ARM_SLICES[side]]) for side in ("left", "right")
+            }
+            self.hand = {side: self.action[HAND_SLICES[side]].copy() for side in ("left", "right")}
+            self._script = self.script()
+        try:
+            return next(self._script).astype(np.float32)
+        except StopIteration:
+            return self.action.astype(np.float32)
+
+    def script(self) -> Iterator[np.ndarray]:
+        raise NotImplementedError
+
+    # ---- motion helpers -----------------------------------------------------------------------
+    def move(
+        self,
+        steps: int,
+        *,
+        left: tuple[np.ndarray, np.ndarray] | None = None,
+        right: tuple[np.ndarray, np.ndarray] | None = None,
+        left_hand: np.ndarray | None = None,
+        right_hand: np.ndarray | None = None,
+    ) -> Iterator[np.ndarray]:
+        """Minimum-jerk motion of the palms to (position, rotation) targets and hands to postures."""
+        goals = {"left": left, "right": right}
+        hands = {"left": left_hand, "right": right_hand}
+        start_pose = dict(self.pose)
+        start_hand = {k: v.copy() for k, v in self.hand.items()}
+        for k in range(1, steps + 1):
+            s = min_jerk(k / steps)
+            for side in ("left", "right"):
+                if goals[side] is not None:
+                    (p0, r0), (p1, r1) = start_pose[side], goals[side]
+                    pos, rot = p0 + s * (np.asarray(p1) - p0), _slerp(r0, np.asarray(r1), s)
+                    sl = ARM_SLICES[side]
+                    q, _ = self.ik[side].solve(self.action[sl], pos, rot, rest=self.rest[sl], iters=8)
+                    self.action[sl] = q
+                    self.pose[side] = (pos, rot)
+                if hands[side] is not None:
+                    h = start_hand[side] + s * (hands[side] - start_hand[side])
+                    self.action[HAND_SLICES[side]] = h
+                    self.hand[side] = h
+            yield self.action.copy()
+
+    def hold(self, steps: int) -> Iterator[np.ndarray]:
+        for _ in range(steps):
+            yield self.action.copy()

@@ -1,0 +1,151 @@
+"""Demonstrations from the scripted experts, written in the DECO-50 layout or as a LeRobot v3 dataset.
+
+Each frame pairs the observation the expert saw with the action it chose, as in DECO-50 (`left_obs` and
+`left_action` of a row belong to the same instant). Only successful episodes are kept; seeds run on from
+`seed` until `episodes` successes are collected (or the attempt budget is spent, which is an error).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from deco.constants import CAMERAS, FPS, OBS_STATE, TACTILE_SENSORS, image_key, tactile_key
+
+if TYPE_CHECKING:
+    from deco.sim.env import DecoSimEnv
+    from deco.sim.expert import ScriptedExpert
+
+log = logging.getLogger(__name__)
+Format = Literal["deco50", "lerobot"]
+
+
+@dataclass
+class Episode:
+    """One expert episode held in memory: the arrays `write_episode` takes, and how it ended."""
+
+    images: dict[str, list[np.ndarray]] = field(default_factory=lambda: {c: [] for c in CAMERAS})
+    state: list[np.ndarray] = field(default_factory=list)
+    action: list[np.ndarray] = field(default_factory=list)
+    tactile: dict[str, list[np.ndarray]] = field(default_factory=lambda: {s: [] for s in TACTILE_SENSORS})
+    success: bool = False
+    stage: int = 0
+    seed: int = 0
+
+    def __len__(self) -> int:
+        return len(self.state)
+
+    def arrays(self) -> dict:
+        return {
+            "images": {c: np.stack(v) for c, v in self.images.items()},
+            "state": np.stack(self.state).astype(np.float32),
+            "action": np.stack(self.action).astype(np.float32),
+            "tactile": {s: np.stack(v).astype(np.float32) for s, v in self.tactile.items()},
+        }
+
+
+def run_expert_episode(env: DecoSimEnv, expert: ScriptedExpert, seed: int) -> Episode:
+    """Roll the expert out once from `env.reset(seed)`, keeping every observation and action."""
+    obs, info = env.reset(seed=seed)
+    expert.reset()
+    ep = Episode(seed=seed)
+    while True:
+        action = np.asarray(expert.select_action(obs), dtype=np.float32)
+        for cam in CAMERAS:
+            ep.images[cam].append(obs[image_key(cam)])
+        ep.state.append(obs[OBS_STATE])
+        ep.action.append(action)
+        for s in TACTILE_SENSORS:
+            ep.tactile[s].append(obs[tactile_key(s)])
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    ep.success, ep.stage = bool(info["success"]), int(info["stage"])
+    return ep
+
+
+def record_demos(
+    task: str,
+    episodes: int,
+    out: str | Path,
+    fmt: Format = "deco50",
+    seed: int = 0,
+    *,
+    image_size: tuple[int, int] = (240, 320),
+    max_attempts: int | None = None,
+    overwrite: bool = False,
+) -> dict:
+    """Record `episodes` successful expert demonstrations of `task` into `out`; returns a summary dict.
+
+    fmt "deco50": episode folders `out/episode_{k:06d}` (JPEG views, tactile .npy, data.pkl);
+    fmt "lerobot": a LeRobot v3 dataset at `out` with the tactile features.
+    """
+    from deco.sim.env import DecoSimEnv
+
+    if fmt not in ("deco50", "lerobot"):
+        raise ValueError(f"unknown demo format {fmt!r}; choose 'deco50' or 'lerobot'")
+    if episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes}")
+    out = Path(out)
+    if fmt == "deco50" and out.exists() and any(out.glob("episode_*")) and not overwrite:
+        raise FileExistsError(f"{out} already holds episodes (pass overwrite=True to replace them)")
+    max_attempts = max_attempts or 2 * episodes + 10
+    env = DecoSimEnv(task, image_size=image_size, render=True)
+    expert = env.task.make_expert(env)
+    writer = None
+    if fmt == "lerobot":
+        from deco.data.lerobot import LeRobotWriter
+        from deco.sim.tasks import TASKS
+
+        # Every registered task in index order, so task_index means the same as in the simulator.
+        names = sorted(TASKS.values(), key=lambda t: t.task_index)
+        writer = LeRobotWriter(
+            out, fps=FPS, tasks=[t.description or t.name for t in names], overwrite=overwrite
+        )
+    kept, failed, lengths = 0, [], []
+    try:
+        for attempt in range(max_attempts):
+            if kept == episodes:
+                break
+            ep = run_expert_episode(env, expert, seed + attempt)
+            if not ep.success:
+                failed.append(ep.seed)
+                log.info("seed %d: expert failed at stage %d, not recorded", ep.seed, ep.stage)
+                continue
+            arrays = ep.arrays()
+            if writer is None:
+                from deco.data.deco50 import write_episode
+
+                write_episode(
+                    out / f"episode_{kept:06d}", task_index=env.task.task_index, overwrite=overwrite, **arrays
+                )
+            else:
+                writer.add_episode(task=env.task.task_index, **arrays)
+            kept += 1
+            lengths.append(len(ep))
+        if kept < episodes:
+            raise RuntimeError(
+                f"the {task} expert succeeded on only {kept} of {max_attempts} seeds from {seed}; "
+                f"{episodes} demonstrations were asked for (failed seeds: {failed})"
+            )
+        if writer is not None:
+            writer.finish()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    finally:
+        env.close()
+    return {
+        "task": task,
+        "format": fmt,
+        "out": str(out),
+        "episodes": kept,
+        "frames": int(sum(lengths)),
+        "failed_seeds": failed,
+        "mean_length": float(np.mean(lengths)),
+    }

@@ -1,0 +1,114 @@
+"""What a DECO-Sim task is: scene objects, a seeded initial state, success and stages, and its expert."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import mujoco
+import numpy as np
+
+from deco.sim.robot import scene_xml
+
+if TYPE_CHECKING:
+    from deco.sim.env import DecoSimEnv
+    from deco.sim.expert import ScriptedExpert
+
+
+@dataclass(frozen=True)
+class TaskStatus:
+    """The task's view of the current simulator state."""
+
+    success: bool
+    stage: int  # how many of the task's stages are complete now (0 .. len(stages))
+    failure: str | None = None  # an unrecoverable failure seen now ("drop"), or None
+
+
+class Task:
+    """Base class of a task. Subclasses set the class attributes and override the hooks.
+
+    The environment calls `bind` once after compiling the scene, `reset` at each episode start (after the
+    robot is at home), `after_step` after each control step's physics, then `evaluate`.
+    """
+
+    name: ClassVar[str]
+    task_index: ClassVar[int]  # the task's index in datasets recorded from DECO-Sim
+    max_steps: ClassVar[int]  # episode length limit at 30 Hz
+    stages: ClassVar[tuple[str, ...]]  # names of the stages, in order; the last one is success
+    description: ClassVar[str] = ""
+
+    def bodies_xml(self) -> str:
+        return ""
+
+    def assets_xml(self) -> str:
+        return ""
+
+    def extra_xml(self) -> str:
+        return ""
+
+    def scene_xml(self) -> str:
+        return scene_xml(self.bodies_xml(), self.assets_xml(), self.extra_xml())
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        """Look up the ids the task needs in a compiled model."""
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        """Randomise the initial state (objects' poses, properties) from `rng`."""
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Task mechanics that run once per control step (latches and the like)."""
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> TaskStatus:
+        raise NotImplementedError
+
+    def make_expert(self, env: DecoSimEnv) -> ScriptedExpert:
+        raise NotImplementedError
+
+
+def body_id(model: mujoco.MjModel, name: str) -> int:
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if i < 0:
+        raise ValueError(f"the scene has no body named {name!r}")
+    return i
+
+
+def geom_id(model: mujoco.MjModel, name: str) -> int:
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    if i < 0:
+        raise ValueError(f"the scene has no geom named {name!r}")
+    return i
+
+
+def joint_id(model: mujoco.MjModel, name: str) -> int:
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+    if i < 0:
+        raise ValueError(f"the scene has no joint named {name!r}")
+    return i
+
+
+def set_free_pose(model: mujoco.MjModel, data: mujoco.MjData, body: int, pos, yaw: float = 0.0) -> None:
+    """Place a free-jointed body at `pos` with a rotation `yaw` about z, at rest."""
+    j = model.body_jntadr[body]
+    qa, da = model.jnt_qposadr[j], model.jnt_dofadr[j]
+    data.qpos[qa : qa + 3] = pos
+    data.qpos[qa + 3 : qa + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+    data.qvel[da : da + 6] = 0.0
+
+
+def touching(model: mujoco.MjModel, data: mujoco.MjData, bodies_a: set[int], bodies_b: set[int]) -> bool:
+    """Whether any active contact joins a geom of `bodies_a` and a geom of `bodies_b`."""
+    for i in range(data.ncon):
+        c = data.contact[i]
+        b1, b2 = model.geom_bodyid[c.geom[0]], model.geom_bodyid[c.geom[1]]
+        if (b1 in bodies_a and b2 in bodies_b) or (b1 in bodies_b and b2 in bodies_a):
+            return True
+    return False
+
+
+def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
+    """The body `root` and all its descendants."""
+    out = {root}
+    for b in range(root + 1, model.nbody):
+        if model.body_parentid[b] in out:
+            out.add(b)
+    return out

@@ -1,0 +1,98 @@
+"""Statistics: `compute_stats` and `deco stats` against numpy; JSON round trip; the Normalizer reads them."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from deco.cli import main
+from deco.constants import ACTION, OBS_STATE, tactile_key
+from deco.data import load_stats, open_dataset, save_stats
+from deco.data.deco50 import tactile_path
+from deco.data.normalize import Normalizer
+from deco.data.stats import compute_stats
+from deco.data.synthetic import write_synthetic_deco50
+
+
+@pytest.fixture
+def root(tmp_path):
+    root = tmp_path / "ds"
+    written = write_synthetic_deco50(root, [7, 5, 9], tasks=[0, 1, 0], height=16, width=16)
+    return root, written
+
+
+def _check_against_numpy(stats, written, episodes=None):
+    eps = [written[i] for i in (episodes if episodes is not None else range(len(written)))]
+    for key, field in ((OBS_STATE, "state"), (ACTION, "action")):
+        x = np.concatenate([e[field] for e in eps]).astype(np.float64)
+        np.testing.assert_allclose(stats[key]["mean"], x.mean(0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(stats[key]["std"], x.std(0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(stats[key]["min"], x.min(0))
+        np.testing.assert_array_equal(stats[key]["max"], x.max(0))
+        np.testing.assert_allclose(stats[key]["q01"], np.quantile(x, 0.01, axis=0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(stats[key]["q99"], np.quantile(x, 0.99, axis=0), rtol=1e-12, atol=1e-12)
+        assert stats[key]["count"] == len(x)
+    for s in ("left", "right"):
+        t = np.concatenate([e["tactile"][s] for e in eps])
+        assert stats[tactile_key(s)]["max"] == float(t.max()) and stats[tactile_key(s)]["min"] == float(
+            t.min()
+        )
+    assert stats["num_frames"] == sum(len(e["state"]) for e in eps) and stats["num_episodes"] == len(eps)
+
+
+def test_compute_stats_matches_numpy(root, tmp_path):
+    path, written = root
+    src = open_dataset(path)
+    stats = compute_stats(src)
+    _check_against_numpy(stats, written)
+    assert compute_stats(src, workers=2) == stats
+    _check_against_numpy(compute_stats(src, episodes=[2, 0]), written, episodes=[2, 0])
+    out = save_stats(stats, tmp_path / "s" / "stats.json")
+    assert load_stats(out) == stats
+    norm = Normalizer(load_stats(out), 28, 28, tactile_sensors=("left", "right"))
+    assert norm.tactile_max.tolist() == [
+        stats[tactile_key("left")]["max"],
+        stats[tactile_key("right")]["max"],
+    ]
+
+
+def test_deco_stats_command(root, tmp_path, capsys):
+    path, written = root
+    out = tmp_path / "stats.json"
+    assert main(["stats", str(path), "--out", str(out), "--workers", "2"]) == 0
+    _check_against_numpy(json.loads(out.read_text()), written)
+    assert "3 episodes, 21 frames" in capsys.readouterr().out
+
+    np.save(tactile_path(path / "episode_000001", 2, "left"), np.full(1062, np.nan, np.float32))
+    assert main(["stats", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "episode_000001" in err and "frame 2" in err and "--skip-bad" in err
+    assert main(["stats", str(path), "--out", str(out), "--skip-bad"]) == 0
+    stats = json.loads(out.read_text())
+    _check_against_numpy(stats, written, episodes=[0, 2])
+    assert len(stats["skipped"]) == 1 and "episode_000001" in stats["skipped"][0]
+    assert "skipped episode_000001" in capsys.readouterr().out
+
+
+def test_convert_and_viz_commands(root, tmp_path):
+    path, written = root
+    dst = tmp_path / "lr"
+    assert main(["convert", str(path), str(dst)]) == 0
+    assert main(["convert", str(path), str(dst)]) == 2  # exists
+    lr = open_dataset(dst)
+    np.testing.assert_array_equal(lr.episode_arrays(2)[ACTION], written[2]["action"])
+    assert main(["stats", str(dst), "--out", str(tmp_path / "a.json")]) == 0
+    assert main(["stats", str(path), "--out", str(tmp_path / "b.json")]) == 0
+    a, b = json.loads((tmp_path / "a.json").read_text()), json.loads((tmp_path / "b.json").read_text())
+    assert a[OBS_STATE] == b[OBS_STATE] and a[tactile_key("left")] == b[tactile_key("left")]
+
+    video = tmp_path / "viz.mp4"
+    assert main(["viz", str(dst), "--episode", "1", "--out", str(video), "--max-frames", "3"]) == 0
+    import av
+
+    with av.open(str(video)) as c:
+        frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+    assert len(frames) == 3 and frames[0].shape[0] > 100
+    assert main(["viz", str(dst), "--episode", "9", "--out", str(video)]) == 2

@@ -1,0 +1,41 @@
+"""The whole loop on a CPU: expert demos -> `deco train` (tiny preset) -> `deco eval` writes its report."""
+
+from __future__ import annotations
+
+import json
+
+import deco.sim  # noqa: F401
+from deco.cli import main
+
+
+def test_record_train_eval(tmp_path):
+    demos, run, report = tmp_path / "demos", tmp_path / "run", tmp_path / "eval"
+    size = ["48", "64"]
+    assert (
+        main(
+            [
+                "sim",
+                "record",
+                "--task",
+                "lid_press",
+                "--episodes",
+                "2",
+                "--out",
+                str(demos),
+                "--image-size",
+                *size,
+            ]
+        )
+        == 0
+    )
+    train = ["train", "--preset", "debug", "--data", str(demos), "--out", str(run), "--steps", "2"]
+    assert main([*train, "--batch-size", "2", "--num-workers", "0", "--no-progress", "--device", "cpu"]) == 0
+    checkpoints = sorted((run / "checkpoints").glob("step_*"))
+    assert checkpoints, f"no checkpoint in {run}"
+    args = ["eval", "--checkpoint", str(checkpoints[-1]), "--task", "lid_press", "--episodes", "1"]
+    assert main([*args, "--max-steps", "4", "--n-videos", "1", "--out", str(report)]) == 0
+    info = json.loads((report / "eval_info.json").read_text())
+    (episode,) = info["episodes"]
+    assert episode["error"] is None and episode["steps"] == 4  # the trained policy ran every step
+    assert episode["failure"] in (None, "timeout") and (report / "summary.md").is_file()
+    assert len(list((report / "videos").glob("*.mp4"))) == 1

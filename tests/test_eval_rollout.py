@@ -1,0 +1,107 @@
+"""The closed-loop harness, driven by the scripted expert (a policy with the real Policy's interface)."""
+
+from __future__ import annotations
+
+import json
+
+import av
+import numpy as np
+import pytest
+
+import deco.sim  # noqa: F401
+from deco.cli import main
+from deco.eval.report import write_report
+from deco.eval.rollout import expert_factory, run_episodes
+from deco.sim.robot import home_action
+
+
+class HoldStill:
+    """Never moves: every episode must end in a timeout."""
+
+    def reset(self) -> None:
+        self.calls = 0
+
+    def select_action(self, obs: dict) -> np.ndarray:
+        assert set(obs) >= {"observation.state", "observation.tactile.left", "task_index"}
+        return home_action()
+
+
+class Broken:
+    def reset(self) -> None:
+        pass
+
+    def select_action(self, obs: dict) -> np.ndarray:
+        return np.zeros(5)  # wrong action size: the environment refuses it
+
+
+class VisionOnly(HoldStill):
+    """Declares its input features like deco's Policy: the harness must not show it the taxels."""
+
+    features = {"observation.state": None, "observation.images.left": None, "task_index": None}
+
+    def select_action(self, obs: dict) -> np.ndarray:
+        assert set(obs) == set(self.features), sorted(obs)
+        return home_action()
+
+
+def vision_only(env) -> VisionOnly:
+    return VisionOnly()
+
+
+def hold_still(env) -> HoldStill:
+    return HoldStill()
+
+
+def broken(env) -> Broken:
+    return Broken()
+
+
+def test_expert_episodes_succeed_with_videos(tmp_path):
+    results = run_episodes(expert_factory, "lid_press", 2, seed=3, video_dir=tmp_path, n_videos=1,
+                           image_size=(48, 64))  # fmt: skip
+    assert [r.episode for r in results] == [0, 1] and [r.seed for r in results] == [3, 4]
+    assert all(r.success and r.failure is None and r.stage == 3 for r in results)
+    assert results[0].video is not None and results[1].video is None
+    with av.open(results[0].video) as c:
+        frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+    assert len(frames) == results[0].steps + 1  # the reset frame and one per step
+    assert frames[0].shape[0] >= 48 and frames[0].shape[1] > 2 * 64  # both views and the heat maps
+    paths = write_report(results, tmp_path, task="lid_press")
+    info = json.loads(paths["eval_info"].read_text())
+    assert info["summary"]["successes"] == 2 and len(info["episodes"]) == 2
+
+
+def test_failures_are_classified():
+    timeouts = run_episodes(hold_still, "pick_place", 1, seed=0, render=False, max_steps=5)
+    assert timeouts[0].failure == "timeout" and not timeouts[0].success and timeouts[0].steps == 5
+    vision = run_episodes(vision_only, "pick_place", 1, seed=0, image_size=(48, 64), max_steps=3)
+    assert vision[0].failure == "timeout" and vision[0].error is None
+    errors = run_episodes(broken, "pick_place", 1, seed=0, render=False)
+    assert errors[0].failure == "error" and "28 joint targets" in errors[0].error
+
+
+def test_workers_give_the_same_results_as_one_process():
+    one = run_episodes(expert_factory, "lid_press", 2, seed=0, render=False)
+    two = run_episodes(expert_factory, "lid_press", 2, seed=0, workers=2, render=False)
+    assert [(r.seed, r.success, r.stage, r.steps) for r in one] == [
+        (r.seed, r.success, r.stage, r.steps) for r in two
+    ]
+
+
+def test_bad_arguments():
+    with pytest.raises(KeyError, match="unknown DECO-Sim task"):
+        run_episodes(expert_factory, "no_such_task", 1)
+    with pytest.raises(ValueError, match="render"):
+        run_episodes(expert_factory, "lid_press", 1, render=False, video_dir="x")
+
+
+def test_sim_expert_command_prints_and_writes_the_report(tmp_path, capsys):
+    assert main(["sim", "expert", "--task", "lid_press", "--episodes", "2", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "2/2" in out and "Wilson" in out
+    assert (tmp_path / "eval_info.json").is_file() and (tmp_path / "summary.md").is_file()
+
+
+def test_eval_command_refuses_a_missing_checkpoint(tmp_path):
+    with pytest.raises(SystemExit, match="not a directory"):
+        main(["eval", "--checkpoint", str(tmp_path / "nope"), "--task", "lid_press", "--episodes", "1"])

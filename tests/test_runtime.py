@@ -1,0 +1,301 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from deco.checkpoint import read_checkpoint_config, save_adapter, save_checkpoint
+from deco.config import get_preset
+from deco.constants import ACTION, OBS_STATE, TASK_INDEX, image_key, tactile_key
+from deco.data.transforms import letterbox, resize
+from deco.model.deco import DECO
+from deco.policy import DecoPolicy
+from deco.runtime import ObservationError, Policy, TemporalEnsembler
+
+DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30, "resize": "letterbox"}
+CAMERA_HW = (48, 80)  # a camera size unlike the model's 64x64, so fitting matters
+
+
+def make_stats() -> dict:
+    g = np.random.default_rng(1)
+    vec = lambda lo, hi: g.uniform(lo, hi, 28).tolist()  # noqa: E731
+    return {
+        OBS_STATE: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
+        ACTION: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
+        tactile_key("left"): {"max": 3486.0},
+        tactile_key("right"): {"max": 4050.0},
+    }
+
+
+def _wake(model: DECO, seed: int) -> DECO:
+    # A fresh DECO has a zero head (its chunk is the noise itself): randomise what init zeroed, so that
+    # the actions depend on every input.
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            if not p.any():
+                p.copy_(torch.randn(p.shape, generator=g) * 0.05)
+    return model
+
+
+def make_checkpoint(path: Path, *, resize_mode: str = "letterbox", seed: int = 0) -> Path:
+    torch.manual_seed(seed)
+    model = _wake(DECO(get_preset("debug").model), seed)
+    return save_checkpoint(
+        path,
+        model,
+        stats=make_stats(),
+        preset="debug",
+        data={**DATA, "resize": resize_mode},
+        train={"num_steps": 5, "schedule": "shifted"},
+    )
+
+
+def make_adapter(base: Path, path: Path) -> Path:
+    torch.manual_seed(1)
+    plugin = DECO(get_preset("debug-p").model)
+    plugin.load_state_dict(_base_weights(base), strict=False)
+    _wake(plugin, 1)
+    base_hash = read_checkpoint_config(base)["weights_sha256"]
+    return save_adapter(path, plugin, base_path=base, base_hash=base_hash, stats=make_stats())
+
+
+def _base_weights(base: Path) -> dict:
+    from safetensors.torch import load_file
+
+    return load_file(str(base / "model.safetensors"))
+
+
+def make_obs(seed: int = 0, *, tactile: bool = False, hw: tuple[int, int] = CAMERA_HW) -> dict:
+    g = np.random.default_rng(seed)
+    obs = {
+        image_key("left"): g.integers(0, 256, (*hw, 3), dtype=np.uint8),
+        image_key("right"): g.integers(0, 256, (*hw, 3), dtype=np.uint8),
+        OBS_STATE: g.standard_normal(28).astype(np.float32),
+        TASK_INDEX: int(g.integers(0, 2)),
+    }
+    if tactile:
+        for s in ("left", "right"):
+            obs[tactile_key(s)] = g.integers(0, 4096, 1062).astype(np.uint16)
+    return obs
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory) -> Path:
+    return make_checkpoint(tmp_path_factory.mktemp("runtime") / "ckpt")
+
+
+def _training_batch(obs: dict, fit, size=(64, 64)) -> dict:
+    """The batch the training pipeline builds for this frame (ChunkDataset: fitted HWC -> CHW uint8)."""
+    batch = {
+        k: torch.from_numpy(np.array(fit(v, size))).permute(2, 0, 1)[None]
+        for k, v in obs.items()
+        if k.startswith("observation.images.")
+    }
+    batch[OBS_STATE] = torch.from_numpy(obs[OBS_STATE])[None]
+    batch[TASK_INDEX] = torch.tensor([obs[TASK_INDEX]])
+    for k, v in obs.items():
+        if k.startswith("observation.tactile."):
+            batch[k] = torch.from_numpy(v.astype(np.float32))[None]
+    return batch
+
+
+@pytest.mark.parametrize("mode,fit", [("letterbox", letterbox), ("resize", resize)])
+def test_chunk_equals_the_network_on_the_training_preprocessing(tmp_path, mode, fit):
+    path = make_checkpoint(tmp_path / "ckpt", resize_mode=mode)
+    policy = Policy.from_checkpoint(path)
+    obs = make_obs()
+    noise = torch.randn(8, 28, generator=torch.Generator().manual_seed(5))
+    chunk = policy.predict_action_chunk(obs, noise=noise)
+    assert chunk.shape == (8, 28) and chunk.dtype == np.float32
+
+    net = DecoPolicy.from_checkpoint(path)
+    with torch.no_grad():
+        want = net.predict_action_chunk(_training_batch(obs, fit), noise=noise[None])[0].numpy()
+    np.testing.assert_allclose(chunk, want, rtol=0, atol=1e-5)
+    # the other fitting gives other actions: the checkpoint's mode is really what ran
+    other = resize if fit is letterbox else letterbox
+    with torch.no_grad():
+        wrong = net.predict_action_chunk(_training_batch(obs, other), noise=noise[None])[0].numpy()
+    assert np.abs(chunk - wrong).max() > 1e-3
+
+
+def test_actions_depend_on_every_input(ckpt):
+    policy = Policy.from_checkpoint(ckpt)
+    obs = make_obs()
+    noise = torch.zeros(8, 28)
+    base = policy.predict_action_chunk(obs, noise=noise)
+    for key, value in [
+        (image_key("right"), 255 - obs[image_key("right")]),
+        (OBS_STATE, obs[OBS_STATE] + 1),
+        (TASK_INDEX, 1 - obs[TASK_INDEX]),
+    ]:
+        assert np.abs(policy.predict_action_chunk({**obs, key: value}, noise=noise) - base).max() > 1e-4, key
+
+
+def test_plugin_adapter_scales_taxels_like_training(ckpt, tmp_path):
+    adapter = make_adapter(ckpt, tmp_path / "adapter")
+    policy = Policy.from_checkpoint(ckpt, adapter, seed=0)
+    assert set(policy.features) >= {tactile_key("left"), tactile_key("right")}
+    obs = make_obs(tactile=True)
+    noise = torch.randn(8, 28, generator=torch.Generator().manual_seed(2))
+    chunk = policy.predict_action_chunk(obs, noise=noise)
+    net = DecoPolicy.from_checkpoint(ckpt, adapter=adapter)
+    with torch.no_grad():
+        want = net.predict_action_chunk(_training_batch(obs, letterbox), noise=noise[None])[0].numpy()
+    np.testing.assert_allclose(chunk, want, rtol=0, atol=1e-5)
+    touched = {**obs, tactile_key("left"): np.zeros(1062, np.uint16)}
+    assert np.abs(policy.predict_action_chunk(touched, noise=noise) - chunk).max() > 1e-4
+    meta = policy.metadata
+    assert meta["features"][tactile_key("left")] == {"dtype": "float32", "shape": [1062]}
+    assert (
+        meta["adapter_sha256"] and meta["checkpoint_sha256"] == read_checkpoint_config(ckpt)["weights_sha256"]
+    )
+    with pytest.raises(ObservationError, match="missing key 'observation.tactile.right'"):
+        policy.predict_action_chunk({k: v for k, v in obs.items() if k != tactile_key("right")})
+
+
+def test_seeded_sampling_is_reproducible_and_reset_rewinds(ckpt):
+    a, b = Policy.from_checkpoint(ckpt, seed=3), Policy.from_checkpoint(ckpt, seed=3)
+    obs = make_obs()
+    first, second = a.predict_action_chunk(obs), a.predict_action_chunk(obs)
+    np.testing.assert_array_equal(first, b.predict_action_chunk(obs))
+    assert np.abs(first - second).max() > 1e-3  # the stream moves on
+    a.reset()
+    np.testing.assert_array_equal(a.predict_action_chunk(obs), first)
+    other = Policy.from_checkpoint(ckpt, seed=4).predict_action_chunk(obs)
+    assert np.abs(other - first).max() > 1e-3
+    g = torch.Generator().manual_seed(3)
+    np.testing.assert_array_equal(Policy.from_checkpoint(ckpt).predict_action_chunk(obs, generator=g), first)
+
+
+def test_sessions_share_the_network_but_not_the_action_state(ckpt):
+    policy = Policy.from_checkpoint(ckpt, seed=0)
+    s1, s2 = policy.session(), policy.session()
+    assert s1.net is policy.net and s2.net is policy.net
+    obs = make_obs()
+    a = s1.select_action(obs)
+    np.testing.assert_array_equal(s2.select_action(obs), a)  # s1's queue and stream did not touch s2's
+    assert len(s1._queue) == len(s2._queue) == s1.n_action_steps - 1
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_select_action_replans_every_n_action_steps_with_stride(ckpt, stride):
+    n = 3
+    policy = Policy.from_checkpoint(ckpt, seed=0, n_action_steps=n, action_stride=stride)
+    ref = Policy.from_checkpoint(ckpt, seed=0)
+    obs = [make_obs(i) for i in range(2 * n)]
+    got = np.stack([policy.select_action(o) for o in obs])  # [2n, A]
+    # chunk 1 comes from obs[0], chunk 2 from obs[n]: the observations in between are not used
+    want = np.concatenate(
+        [ref.predict_action_chunk(obs[0])[::stride][:n], ref.predict_action_chunk(obs[n])[::stride][:n]]
+    )
+    np.testing.assert_array_equal(got, want)
+    policy.reset()
+    ref.reset()
+    np.testing.assert_array_equal(policy.select_action(obs[1]), ref.predict_action_chunk(obs[1])[0])
+
+
+def _act_ensemble(plans: list[np.ndarray], coeff: float) -> list[np.ndarray]:
+    """ACT's definition: at step t, average every plan made at s <= t that covers t, oldest weight 1."""
+    out = []
+    for t in range(len(plans)):
+        covering = [plans[s][t - s] for s in range(t + 1) if t - s < len(plans[s])]
+        w = np.exp(-coeff * np.arange(len(covering)))
+        out.append((w[:, None] * np.stack(covering)).sum(0) / w.sum())
+    return out
+
+
+def test_temporal_ensembler_matches_acts_definition():
+    g = np.random.default_rng(0)
+    plans = [g.standard_normal((4, 3)) for _ in range(9)]  # more steps than the horizon
+    ens = TemporalEnsembler(0.3, 4)
+    got = [ens.update(p) for p in plans]
+    for a, b in zip(got, _act_ensemble(plans, 0.3)):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    ens.reset()
+    np.testing.assert_array_equal(ens.update(plans[3]), plans[3][0].astype(np.float32))
+
+
+def test_select_action_with_temporal_ensembling(ckpt):
+    coeff, stride = 0.1, 2
+    policy = Policy.from_checkpoint(ckpt, seed=0, temporal_ensemble_coeff=coeff, action_stride=stride)
+    ref = Policy.from_checkpoint(ckpt, seed=0)
+    obs = [make_obs(i) for i in range(6)]
+    got = [policy.select_action(o) for o in obs]
+    plans = [ref.predict_action_chunk(o)[::stride].astype(np.float64) for o in obs]
+    for a, b in zip(got, _act_ensemble(plans, coeff)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+
+
+def test_action_queue_settings_are_checked(ckpt):
+    assert Policy.from_checkpoint(ckpt).n_action_steps == 4  # half of the debug chunk of 8
+    with pytest.raises(ValueError, match=r"n_action_steps must be in \[1, 4\]"):
+        Policy.from_checkpoint(ckpt, n_action_steps=5, action_stride=2)
+    with pytest.raises(ValueError, match="must be 1"):
+        Policy.from_checkpoint(ckpt, n_action_steps=4, temporal_ensemble_coeff=0.1)
+    with pytest.raises(ValueError, match="action_stride"):
+        Policy.from_checkpoint(ckpt, action_stride=0)
+
+
+BAD = [
+    ("missing", lambda o: {k: v for k, v in o.items() if k != OBS_STATE}, "missing key 'observation.state'"),
+    ("unexpected", lambda o: {**o, "observation.images.wrist": o[image_key("left")]}, "unexpected key"),
+    (
+        "short state",
+        lambda o: {**o, OBS_STATE: np.zeros(27, np.float32)},
+        r"expected shape \[28\], got \[27\]",
+    ),
+    ("nan", lambda o: {**o, OBS_STATE: np.full(28, np.nan, np.float32)}, "NaN/inf at indices"),
+    ("text state", lambda o: {**o, OBS_STATE: np.array(["a"] * 28)}, "numeric dtype"),
+    ("float image", lambda o: {**o, image_key("left"): o[image_key("left")] / 255.0}, "uint8"),
+    ("chw image", lambda o: {**o, image_key("left"): np.zeros((3, 48, 80), np.uint8)}, "channel-first"),
+    ("gray image", lambda o: {**o, image_key("left"): np.zeros((48, 80), np.uint8)}, r"\[H, W, 3\]"),
+    ("task range", lambda o: {**o, TASK_INDEX: 2}, r"task_index: expected an integer in \[0, 2\), got 2"),
+    ("task float", lambda o: {**o, TASK_INDEX: 1.0}, "task_index: expected an integer, got float"),
+    ("task bool", lambda o: {**o, TASK_INDEX: True}, "task_index: expected an integer, got bool"),
+]
+
+
+@pytest.mark.parametrize("name,corrupt,message", BAD, ids=[b[0] for b in BAD])
+def test_bad_observations_say_what_was_expected_and_found(ckpt, name, corrupt, message):
+    policy = Policy.from_checkpoint(ckpt)
+    with pytest.raises(ObservationError, match=message):
+        policy.predict_action_chunk(corrupt(make_obs()))
+
+
+def test_every_problem_is_reported_at_once_and_good_variants_pass(ckpt):
+    policy = Policy.from_checkpoint(ckpt)
+    obs = make_obs()
+    bad = {**obs, OBS_STATE: np.zeros(3), TASK_INDEX: -1}
+    del bad[image_key("left")]
+    with pytest.raises(ObservationError) as info:
+        policy.check_observation(bad)
+    assert len(info.value.problems) == 3
+    # numpy integer scalars, 1-element int arrays, float64 and integer states, lists and any camera size
+    policy.check_observation({**obs, TASK_INDEX: np.int64(1)})
+    policy.check_observation({**obs, TASK_INDEX: np.array([1])})
+    policy.check_observation({**obs, OBS_STATE: obs[OBS_STATE].astype(np.float64).tolist()})
+    policy.check_observation({**obs, image_key("left"): np.zeros((480, 640, 3), np.uint8)})
+    with pytest.raises(ObservationError, match="expected a dict"):
+        policy.check_observation([1, 2])
+
+
+def test_metadata_describes_the_checkpoint(ckpt):
+    meta = Policy.from_checkpoint(ckpt, action_stride=2).metadata
+    assert meta["checkpoint_sha256"] == read_checkpoint_config(ckpt)["weights_sha256"]
+    assert meta["preset"] == "debug" and meta["fps"] == 30 and meta["chunk_size"] == 8
+    assert meta["action_shape"] == [8, 28] and meta["cameras"] == ["left", "right"]
+    assert meta["features"][image_key("left")] == {
+        "dtype": "uint8",
+        "shape": [None, None, 3],
+        "fitted_to": [64, 64],
+    }
+    assert meta["features"][TASK_INDEX]["range"] == [0, 2]
+    assert meta["n_action_steps"] == 2 and meta["action_stride"] == 2 and meta["resize"] == "letterbox"
+
+
+def test_public_name_is_deco_policy_policy():
+    import deco.policy
+
+    assert deco.policy.Policy is Policy

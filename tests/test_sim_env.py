@@ -1,0 +1,91 @@
+"""DecoSimEnv: observation keys and shapes, seeding, action checks, truncation, the task registry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import deco.sim  # noqa: F401
+from deco.constants import CAMERAS, OBS_STATE, STATE_DIM, TACTILE_SENSORS, TASK_INDEX, image_key, tactile_key
+from deco.sim.env import DecoSimEnv
+from deco.sim.robot import home_action
+from deco.sim.tasks import TASKS, get_task
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = DecoSimEnv("pick_place", image_size=(48, 64), render=True)
+    yield e
+    e.close()
+
+
+def test_observation_matches_the_dataset_keys(env):
+    obs, info = env.reset(seed=0)
+    for cam in CAMERAS:
+        im = obs[image_key(cam)]
+        assert im.shape == (48, 64, 3) and im.dtype == np.uint8
+        assert im.std() > 5  # a real picture, not a blank buffer
+    assert not np.array_equal(obs[image_key("left")], obs[image_key("right")])  # two viewpoints
+    assert obs[OBS_STATE].shape == (STATE_DIM,) and obs[OBS_STATE].dtype == np.float32
+    np.testing.assert_allclose(obs[OBS_STATE], home_action(), atol=0.02)
+    for s in TACTILE_SENSORS:
+        assert obs[tactile_key(s)].shape == (1062,) and obs[tactile_key(s)].dtype == np.float32
+    assert obs[TASK_INDEX] == 0
+    assert info["success"] is False and info["stage"] == 0
+    assert info["stages"] == ("plate_moved", "block_lifted", "block_on_plate")
+
+
+def test_same_seed_same_episode_and_seeds_differ(env):
+    def run(seed):
+        obs, _ = env.reset(seed=seed)
+        start = env.data.xpos[env.task.block].copy()
+        a = home_action()
+        a[JOINT_INDEX] -= 0.3
+        for _ in range(5):
+            obs, *_ = env.step(a)
+        return start, obs[OBS_STATE], obs[image_key("left")]
+
+    s0, q0, im0 = run(7)
+    s1, q1, im1 = run(7)
+    s2, _, _ = run(8)
+    np.testing.assert_array_equal(s0, s1)
+    np.testing.assert_array_equal(q0, q1)
+    np.testing.assert_array_equal(im0, im1)
+    assert np.linalg.norm(s0[:2] - s2[:2]) > 1e-3
+
+
+JOINT_INDEX = 16  # right elbow
+
+
+def test_bad_actions_are_refused(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="28 joint targets"):
+        env.step(np.zeros(27))
+    bad = home_action()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="left_elbow"):
+        env.step(bad)
+
+
+def test_step_before_reset_and_truncation():
+    e = DecoSimEnv("lid_press", render=False, max_steps=3)
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step(home_action())
+    e.reset(seed=0)
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = e.step(home_action())
+    assert truncated and not terminated and reward == 0.0
+    assert info["failure"] == "timeout" and info["step"] == 3
+    assert obs[TASK_INDEX] == 1 and image_key("left") not in obs
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step(home_action())
+
+
+def test_registry_holds_real_tasks_and_suggests_names():
+    assert set(TASKS) == {"pick_place", "lid_press"}
+    assert sorted(t.task_index for t in TASKS.values()) == [0, 1]
+    for name in TASKS:
+        task = get_task(name)
+        assert task.max_steps <= 400 and len(task.stages) >= 2
+    with pytest.raises(KeyError, match="did you mean 'lid_press'"):
+        get_task("lid_pres")
