@@ -28,7 +28,7 @@ class Recipe:
     n_videos: int = 2  # rollout videos per policy
 
 
-DEFAULT = Recipe(demos=40, vision_steps=600, plugin_steps=300, eval_episodes=20)
+DEFAULT = Recipe(demos=40, vision_steps=1000, plugin_steps=500, eval_episodes=20)
 FULL = Recipe(demos=100, vision_steps=3000, plugin_steps=1500, eval_episodes=50, n_videos=3)
 
 

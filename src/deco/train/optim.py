@@ -35,19 +35,23 @@ def make_scheduler(
 
 
 class EMA:
-    """Exponential moving average of the trainable weights, kept in a frozen copy of the module.
+    """Exponential moving average of the trained weights and of the floating-point buffers.
 
-    Frozen parameters and buffers are copied from the live module at export, so the EMA copy never
-    holds stale BatchNorm statistics.
+    BatchNorm running statistics are averaged with the weights (as timm's ModelEmaV2 does): live
+    statistics do not match averaged convolutions, and a trunk trained from scratch then loses its
+    features. Frozen parameters are copied from the live module at export.
     """
 
     def __init__(self, module: nn.Module, decay: float) -> None:
         self.decay = decay
         self.module = copy.deepcopy(module).eval().requires_grad_(False)
-        live = dict(module.named_parameters())
-        self._names = [n for n, p in live.items() if p.requires_grad]
-        ema = dict(self.module.named_parameters())
-        self._ema = [ema[n] for n in self._names]
+        self._names = [n for n, p in module.named_parameters() if p.requires_grad]
+        self._names += [n for n, b in module.named_buffers() if b.is_floating_point()]
+        self._ema = [self._tensors(self.module)[n] for n in self._names]
+
+    @staticmethod
+    def _tensors(module: nn.Module) -> dict[str, torch.Tensor]:
+        return {**dict(module.named_parameters()), **dict(module.named_buffers())}
 
     def decay_at(self, step: int) -> float:
         # Warm-up of the decay, (1 + n) / (10 + n): short runs are not dominated by the initial weights.
@@ -55,27 +59,27 @@ class EMA:
 
     @torch.no_grad()
     def update(self, module: nn.Module, step: int) -> None:
-        live = dict(module.named_parameters())
+        live = self._tensors(module)
         torch._foreach_lerp_(self._ema, [live[n].detach() for n in self._names], 1 - self.decay_at(step))
 
     @torch.no_grad()
     def sync_frozen(self, module: nn.Module) -> None:
         ema_state = self.module.state_dict()
-        trained = set(self._names)
+        averaged = set(self._names)
         for k, v in module.state_dict().items():
-            if k not in trained:
+            if k not in averaged:
                 ema_state[k].copy_(v)
 
     def state_dict(self) -> dict[str, torch.Tensor]:
-        return {n: p.detach() for n, p in zip(self._names, self._ema)}
+        return {n: t.detach() for n, t in zip(self._names, self._ema)}
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         missing = sorted(set(self._names) - set(state))
         if missing:
-            raise ValueError(f"EMA state lacks {len(missing)} parameters, e.g. {missing[:5]}")
+            raise ValueError(f"EMA state lacks {len(missing)} tensors, e.g. {missing[:5]}")
         with torch.no_grad():
-            for n, p in zip(self._names, self._ema):
-                p.copy_(state[n])
+            for n, t in zip(self._names, self._ema):
+                t.copy_(state[n])
 
 
 class StepBatches:

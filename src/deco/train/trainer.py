@@ -239,27 +239,8 @@ class Trainer:
                     "reason": reason,
                 },
             )
-            export = self.export_state()
-            save_checkpoint(
-                path,
-                self.model,
-                stats=self.stats,
-                preset=self.spec.preset,
-                train=to_dict(self.cfg),
-                data=self.data_info(),
-                state=export,
-                extra_dirs={"training_state": ts},
-            )
+            self._write(path, self.out / "adapter", training_state=ts)
             write_json(self.ckpt_dir / "latest.json", {"step": self.step, "path": path.name})
-            if self.cfg.stage == "plugin":
-                save_adapter(
-                    self.out / "adapter",
-                    self.model,
-                    base_path=self.spec.init_from,
-                    base_hash=self.base_hash,
-                    stats=self.stats,
-                    state=export,
-                )
             self._prune()
         barrier(self.world)
         return path
@@ -449,19 +430,25 @@ class Trainer:
         return result
 
     def _save_best(self) -> None:
+        self._write(self.out / "best", self.out / "best_adapter")
+
+    def _write(self, path: Path, adapter_path: Path, training_state: Path | None = None) -> None:
+        """The exported (EMA) weights as a checkpoint, and in the plug-in stage also as an adapter."""
         export = self.export_state()
+        extra = {"training_state": training_state} if training_state else None
         save_checkpoint(
-            self.out / "best",
+            path,
             self.model,
             stats=self.stats,
             preset=self.spec.preset,
             train=to_dict(self.cfg),
             data=self.data_info(),
             state=export,
+            extra_dirs=extra,
         )
         if self.cfg.stage == "plugin":
             save_adapter(
-                self.out / "best_adapter",
+                adapter_path,
                 self.model,
                 base_path=self.spec.init_from,
                 base_hash=self.base_hash,
