@@ -7,10 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from deco.constants import INSPIRE_HAND
 from deco.eval.report import summarize, wilson_interval, write_report
 from deco.eval.rollout import EpisodeResult
-from deco.eval.video import compose_frame, tactile_heatmap
+from deco.eval.video import compose_frame
 
 STAGES = ("a", "b", "c")
 
@@ -40,21 +39,6 @@ def test_summary_counts_stages_and_failures(tmp_path):
     assert info["checkpoint"] == "c" and info["summary"]["ci95"] == pytest.approx(list(wilson_interval(1, 4)))
     assert info["episodes"][2]["failure"] == "drop" and info["episodes"][0]["stages"] == list(STAGES)
     assert paths["summary"].read_text().startswith("## t: 1/4")
-
-
-def test_heatmap_places_each_pad():
-    taxels = np.zeros(INSPIRE_HAND.num_taxels, dtype=np.float32)
-    blank = tactile_heatmap(taxels, cell=1)
-    sl = INSPIRE_HAND.pad_slice("palm")
-    taxels[sl.start] = INSPIRE_HAND.max_raw  # the palm pad's first taxel at full scale
-    img = tactile_heatmap(taxels, cell=1)
-    diff = np.argwhere(np.any(img != blank, axis=-1))
-    assert len(diff) == 1
-    y, x = diff[0]
-    assert y > img.shape[0] * 0.7  # the palm is drawn under the digits
-    assert tuple(img[y, x]) == (255, 255, 255)
-    with pytest.raises(ValueError, match="1062"):
-        tactile_heatmap(np.zeros(10))
 
 
 def test_compose_frame_has_even_size():

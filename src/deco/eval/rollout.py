@@ -123,9 +123,11 @@ def _run_worker(
     from deco.sim.env import DecoSimEnv
 
     with DecoSimEnv(task, image_size=image_size, render=render, max_steps=max_steps) as env:
+        from tqdm.auto import tqdm
+
         policy = policy_factory(env)
         out = []
-        for k in indices:
+        for k in tqdm(indices, desc=f"eval {task}", unit="episode", disable=None):  # off when not a terminal
             want_video = video_dir is not None and k < n_videos
             out.append(_run_episode(env, policy, k, seed + k, Path(video_dir) if want_video else None))
         return out

@@ -107,6 +107,9 @@ def record_demos(
             out, fps=FPS, tasks=[t.description or t.name for t in names], overwrite=overwrite
         )
     kept, failed, lengths = 0, [], []
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=episodes, desc=f"record {task}", unit="demo", disable=None)  # off when not a terminal
     try:
         for attempt in range(max_attempts):
             if kept == episodes:
@@ -126,6 +129,7 @@ def record_demos(
             else:
                 writer.add_episode(task=env.task.task_index, **arrays)
             kept += 1
+            bar.update(1)
             lengths.append(len(ep))
         if kept < episodes:
             raise RuntimeError(
@@ -139,6 +143,7 @@ def record_demos(
             writer.abort()
         raise
     finally:
+        bar.close()
         env.close()
     return {
         "task": task,
