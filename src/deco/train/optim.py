@@ -124,7 +124,9 @@ class StepBatches:
         return (micro * self.world_size + self.rank) * self.batch_size
 
 
-class _IndexBatches(torch.utils.data.Sampler[list[int]]):
+class IndexBatches(torch.utils.data.Sampler[list[int]]):
+    """One epoch of StepBatches as a DataLoader batch sampler, from a given step (for resume)."""
+
     def __init__(self, batches: StepBatches, epoch: int, start_step: int) -> None:
         self.batches, self.epoch, self.start_step = batches, epoch, start_step
 

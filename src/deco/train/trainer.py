@@ -14,7 +14,7 @@ import json
 import shutil
 import signal
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,14 +29,14 @@ from deco.checkpoint import (
     save_checkpoint,
     write_json,
 )
-from deco.config import ModelConfig, Preset, TrainConfig, to_dict
+from deco.config import ModelConfig, TrainConfig, to_dict
 from deco.constants import ACTION, ACTION_IS_PAD, tactile_key
 from deco.flow import sample_time
 from deco.model import DECO, count_parameters, is_plugin_parameter, mark_trainable
 from deco.policy import DecoPolicy
 from deco.train.distributed import World, any_flag, barrier, broadcast_object, init_world, shutdown
 from deco.train.logger import RunLogger
-from deco.train.optim import EMA, StepBatches, _IndexBatches, make_optimizer, make_scheduler
+from deco.train.optim import EMA, IndexBatches, StepBatches, make_optimizer, make_scheduler
 from deco.train.state import load_training_state, save_training_state
 
 
@@ -308,7 +308,7 @@ class Trainer:
         self.train_set.set_epoch(epoch)
         return torch.utils.data.DataLoader(
             self.train_set,
-            batch_sampler=_IndexBatches(self.batches, epoch, start_step),
+            batch_sampler=IndexBatches(self.batches, epoch, start_step),
             num_workers=self.cfg.num_workers,
             pin_memory=self.world.device.type == "cuda",
         )
@@ -482,8 +482,4 @@ def train(spec: RunSpec) -> Path:
     return trainer.fit()
 
 
-def resolve_run(preset: Preset, **kw: Any) -> RunSpec:
-    return RunSpec(preset=preset.name, model=preset.model, train=preset.train, **kw)
-
-
-__all__ = ["RunSpec", "Trainer", "latest_checkpoint", "replace", "resolve_run", "train"]
+__all__ = ["RunSpec", "Trainer", "latest_checkpoint", "train"]
