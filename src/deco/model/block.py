@@ -64,11 +64,20 @@ class JointBlock(nn.Module):
         v = rearrange(getattr(self, f"{name}_value")(tokens), "B L (H D) -> B H L D", H=self.heads)
         return k, v, None if mask is None else mask[:, None, None, :]
 
-    def _qkv(self, s: str, x: Tensor, mod: ModulationOut) -> tuple[Tensor, Tensor, Tensor]:
+    def _qkv(
+        self, s: str, x: Tensor, mod: ModulationOut, queries: bool = True
+    ) -> tuple[Tensor | None, Tensor, Tensor]:
+        """q, k, v [B, H, L, Dh] of a stream; queries=False skips the q third of the projection."""
         h = mod.modulate(_layer_norm(x))
-        qkv = getattr(self, f"{s}_qkv")(h)
+        lin = getattr(self, f"{s}_qkv")
+        rows = slice(0, None) if queries else slice(lin.out_features // 3, None)  # fused layout (K, H, D)
+        qkv = F.linear(h, lin.weight[rows], lin.bias[rows])
         if self.has_adapter:
-            qkv = qkv + getattr(self, f"{s}_qkv_ad")(h)
+            ad = getattr(self, f"{s}_qkv_ad")
+            qkv = qkv + F.linear(ad.down(h), ad.up.weight[rows], ad.up.bias[rows])
+        if not queries:
+            k, v = rearrange(qkv, "B L (K H D) -> K B H L D", K=2, H=self.heads)
+            return None, getattr(self, f"{s}_qknorm").key_norm(k), v
         q, k, v = rearrange(qkv, "B L (K H D) -> K B H L D", K=3, H=self.heads)
         q, k = getattr(self, f"{s}_qknorm")(q, k)
         return q, k, v
@@ -99,7 +108,7 @@ class JointBlock(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         img_m1, img_m2 = self.img_mod(vec)
         act_m1, act_m2 = self.act_mod(vec)
-        img_q, img_k, img_v = self._qkv("img", img, img_m1)
+        img_q, img_k, img_v = self._qkv("img", img, img_m1, queries=img_out)
         act_q, act_k, act_v = self._qkv("act", act, act_m1)
         img_k = apply_rope(img_k, *rope, num_views)
         k = torch.cat([img_k, act_k], dim=2)  # [B, H, L_img + T, Dh]
