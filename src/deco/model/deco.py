@@ -34,16 +34,6 @@ class Context:
     rope: tuple[Tensor, Tensor]  # cos, sin [h*w, Dh]
     cross: list[list[CrossKV]]  # per block: cross-attention keys/values (tactile, prompt, state)
 
-    def repeat(self, n: int) -> Context:
-        """The same context for n samples per observation (batch becomes B*n)."""
-        rep = lambda x: None if x is None else x.repeat_interleave(n, dim=0)  # noqa: E731
-        return Context(
-            self.img.repeat_interleave(n, 0),
-            self.cond.repeat_interleave(n, 0),
-            self.rope,
-            [[(rep(k), rep(v), rep(m)) for k, v, m in blk] for blk in self.cross],
-        )
-
 
 class DECO(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:

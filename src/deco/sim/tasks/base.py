@@ -65,25 +65,23 @@ class Task:
         raise NotImplementedError
 
 
-def body_id(model: mujoco.MjModel, name: str) -> int:
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+def _named_id(model: mujoco.MjModel, obj: mujoco.mjtObj, kind: str, name: str) -> int:
+    i = mujoco.mj_name2id(model, obj, name)
     if i < 0:
-        raise ValueError(f"the scene has no body named {name!r}")
+        raise ValueError(f"the scene has no {kind} named {name!r}")
     return i
+
+
+def body_id(model: mujoco.MjModel, name: str) -> int:
+    return _named_id(model, mujoco.mjtObj.mjOBJ_BODY, "body", name)
 
 
 def geom_id(model: mujoco.MjModel, name: str) -> int:
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-    if i < 0:
-        raise ValueError(f"the scene has no geom named {name!r}")
-    return i
+    return _named_id(model, mujoco.mjtObj.mjOBJ_GEOM, "geom", name)
 
 
 def joint_id(model: mujoco.MjModel, name: str) -> int:
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-    if i < 0:
-        raise ValueError(f"the scene has no joint named {name!r}")
-    return i
+    return _named_id(model, mujoco.mjtObj.mjOBJ_JOINT, "joint", name)
 
 
 def set_free_pose(model: mujoco.MjModel, data: mujoco.MjData, body: int, pos, yaw: float = 0.0) -> None:
