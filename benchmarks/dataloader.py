@@ -5,7 +5,8 @@ taxels, 28-D state/action, episodes of 450 frames; DECO-50 averages ~600), conve
 and times `ChunkDataset` items (letterbox to 256x256, chunk 32) in random order in this one process (=
 one DataLoader worker). For comparison it times the reference's pattern on the same files: unpickle the
 episode's whole table for every sample (DECO-50 / SIM loaders), or open a new video decoder for every
-frame and camera (RoboTwin loader).
+frame and camera (RoboTwin loader). It also times the same episodes as DECO-50 is released, one
+`.tar.gz` (and one `.tar`) per episode read in place, against the extracted folders.
 
     python benchmarks/dataloader.py [--frames 450] [--episodes 2] [--samples 200]
 """
@@ -174,6 +175,22 @@ def main() -> None:
     results["DECO-50 layout, reference pattern (table per sample)"] = time_items(
         lambda i: reference_deco50_item(dirs, d50.episode_lengths, i), args.samples, len(ds)
     )
+    for suffix in (".tar.gz", ".tar"):  # DECO-50 as released: one archive per episode, read in place
+        root = base / f"archives{suffix.replace('.', '_')}"
+        os.environ["DECO_CACHE_DIR"] = str(base / "index-cache")
+        if not root.exists():
+            _archive_episodes(dirs, root, suffix)
+        t = time.perf_counter()
+        arch = open_dataset(root)  # the first open builds the archive index (one pass per archive)
+        built = time.perf_counter() - t
+        t = time.perf_counter()
+        arch = open_dataset(root)
+        cached = time.perf_counter() - t
+        print(f"       {suffix}: index built in {built:.2f} s, opened from the index cache in {cached:.2f} s")
+        ds_arch = ChunkDataset(arch, eps, CHUNK, image_size=SIZE)
+        results[f"DECO-50 as released ({suffix} per episode), ChunkDataset"] = time_items(
+            ds_arch.__getitem__, args.samples, len(ds_arch)
+        )
     lr = open_dataset(lr_root)
     ds_lr = ChunkDataset(lr, eps, CHUNK, image_size=SIZE)
     results["LeRobot v3 (H.264), ChunkDataset, random order"] = time_items(
@@ -195,6 +212,15 @@ def main() -> None:
     )
     if tmp is not None:
         tmp.cleanup()
+
+
+def _archive_episodes(dirs: list[Path], root: Path, suffix: str) -> None:
+    import tarfile
+
+    root.mkdir(parents=True)
+    for d in dirs:
+        with tarfile.open(root / f"{d.name}{suffix}", "w:gz" if suffix == ".tar.gz" else "w") as tar:
+            tar.add(d, arcname=d.name)
 
 
 def _sequential(ds: ChunkDataset, n: int) -> float:

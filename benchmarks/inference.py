@@ -1,4 +1,4 @@
-"""Median milliseconds per action chunk (encode + Euler steps) for DECO presets.
+"""Median milliseconds per action chunk (encode + sampler steps) for DECO and baseline (DP, ACT) presets.
 
     python benchmarks/inference.py                       # deco and deco-p, batch 1 and 8, CPU (+ CUDA)
     python benchmarks/inference.py --presets deco --batches 1 --repeats 20
@@ -15,16 +15,17 @@ import time
 
 import torch
 
+from deco.baselines.policies import build_network, make_policy
 from deco.config import get_preset
-from deco.model import DECO
-from deco.policy import DecoPolicy
 
 
 def stats_for(cfg) -> dict:
     z = lambda n, v: [float(v)] * n  # noqa: E731
     s = {
-        "observation.state": {"mean": z(cfg.state_dim, 0), "std": z(cfg.state_dim, 1)},
-        "action": {"mean": z(cfg.action_dim, 0), "std": z(cfg.action_dim, 1)},
+        "observation.state": {
+            k: z(cfg.state_dim, v) for k, v in (("mean", 0), ("std", 1), ("min", -1), ("max", 1))
+        },
+        "action": {k: z(cfg.action_dim, v) for k, v in (("mean", 0), ("std", 1), ("min", -1), ("max", 1))},
     }
     for side in ("left", "right"):
         s[f"observation.tactile.{side}"] = {"max": 4095.0}
@@ -41,10 +42,16 @@ def batch_for(cfg, b: int) -> dict:
     batch["task_index"] = torch.zeros(b, dtype=torch.long)
     for side in ("left", "right"):
         batch[f"observation.tactile.{side}"] = torch.rand(b, 1062) * 4095
+    if cfg.obs_horizon > 1:  # the last To frames (Diffusion Policy)
+        batch = {
+            k: v if k == "task_index" else torch.stack([v] * cfg.obs_horizon, 1) for k, v in batch.items()
+        }
     return batch
 
 
-def time_chunks(policy: DecoPolicy, batch: dict, repeats: int, device: torch.device, autocast: bool) -> float:
+def time_chunks(
+    policy: torch.nn.Module, batch: dict, repeats: int, device: torch.device, autocast: bool
+) -> float:
     times = []
     ctx = (
         torch.autocast(device.type, dtype=torch.bfloat16)
@@ -78,14 +85,17 @@ def main() -> None:
         for name in args.presets:
             cfg = get_preset(name).model
             torch.manual_seed(0)
-            policy = DecoPolicy(DECO(cfg), stats_for(cfg)).to(device).eval()
+            policy = make_policy(
+                build_network(cfg), stats_for(cfg), num_steps=get_preset(name).train.num_steps
+            )
+            policy = policy.to(device).eval()
             for b in args.batches:
                 modes = [False, True] if device.type == "cuda" else [False]
                 for ac in modes:
                     ms = time_chunks(policy, batch_for(cfg, b), args.repeats, device, ac)
                     prec = "bf16" if ac else "fp32"
                     print(
-                        f"{label:>10s} {name:8s} batch {b:2d} {prec}: {ms:8.1f} ms per chunk (median of {args.repeats})"
+                        f"{label:>10s} {name:14s} batch {b:2d} {prec}: {ms:8.1f} ms per chunk (median of {args.repeats})"
                     )
 
 

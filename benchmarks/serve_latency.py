@@ -24,7 +24,7 @@ from deco.checkpoint import save_checkpoint
 from deco.config import get_preset
 from deco.constants import ACTION, OBS_STATE, PAD_LAYOUTS, TASK_INDEX, image_key, tactile_key
 from deco.model.deco import DECO
-from deco.runtime import Policy
+from deco.runtime import PolicyRuntime
 from deco.serve import wire
 from deco.serve.client import PolicyClient
 from deco.serve.server import PolicyServer
@@ -47,7 +47,7 @@ def write_checkpoint(preset: str, path: Path) -> Path:
     return save_checkpoint(path, DECO(cfg), stats=stats, preset=preset, data=data, train={"num_steps": 5})
 
 
-def observation(policy: Policy, camera_hw: tuple[int, int], seed: int = 0) -> dict:
+def observation(policy: PolicyRuntime, camera_hw: tuple[int, int], seed: int = 0) -> dict:
     g = np.random.default_rng(seed)
     cfg = policy.net.cfg
     obs: dict = {
@@ -78,7 +78,7 @@ def bench(preset: str, requests: int, warmup: int, device: str, camera_hw: tuple
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         ckpt = write_checkpoint(preset, Path(tmp) / preset)
-        policy = Policy.from_checkpoint(ckpt, device=device, seed=0)
+        policy = PolicyRuntime.from_checkpoint(ckpt, device=device, seed=0)
         setup_s = time.perf_counter() - t0
     obs = observation(policy, camera_hw)
     size = len(wire.packb(obs))

@@ -20,7 +20,9 @@ def measure(task: str, steps: int, render: bool, image_size: tuple[int, int]) ->
     from deco.sim.env import DecoSimEnv
 
     env = DecoSimEnv(task, image_size=image_size, render=render)
-    expert = env.task.make_expert(env)
+    from deco.sim.experts import make_expert
+
+    expert = make_expert(env)
     obs, _ = env.reset(seed=0)
     expert.reset()
     env_time = policy_time = 0.0

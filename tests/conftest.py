@@ -1,6 +1,10 @@
 import os
 
+import tempfile  # noqa: E402
+
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Caches the package writes (the plug-in stage's image tokens) go to a temporary folder, not ~/.cache.
+os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="deco-test-cache-")
 
 import pytest  # noqa: E402
 import torch  # noqa: E402

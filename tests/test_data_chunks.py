@@ -139,10 +139,10 @@ def test_bad_episode_at_construction(tmp_path):
     np.save(tactile_path(root / "episode_000001", 1, "left"), np.zeros(10, np.float32))
     with pytest.raises(DatasetError, match="expected 1062 taxels"):
         ChunkDataset(open_dataset(root), [0, 1], 2, image_size=(16, 16), tactile_in_memory=True)
-    ds = ChunkDataset(
-        open_dataset(root, skip_bad=True), [0, 1], 2, image_size=(16, 16), tactile_in_memory=True
-    )
-    assert ds.episodes == [0] and len(ds) == 3 and "episode_000001" in str(ds.skipped[0])
+    src = open_dataset(root, skip_bad=True)  # reads every episode's arrays: the bad one is left out
+    assert src.episode_names == ["episode_000000"] and "episode_000001" in str(src.skipped[0])
+    ds = ChunkDataset(src, [0], 2, image_size=(16, 16), tactile_in_memory=True)
+    assert ds.episodes == [0] and len(ds) == 3
 
 
 def test_reduced_jpeg_decode_matches_full_decode(tmp_path):

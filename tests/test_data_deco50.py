@@ -205,17 +205,17 @@ def test_stream_length_mismatch(two_episodes):
 
 def test_skip_bad_skips_and_reports(two_episodes):
     np.save(tactile_path(two_episodes / "episode_000001", 0, "right"), np.zeros(5, np.float32))
-    (two_episodes / "episode_000000" / "colors" / "001_color_0.jpg").unlink()
-    with pytest.raises(DatasetError):
-        open_dataset(two_episodes)
-    src = open_dataset(two_episodes, skip_bad=True)
-    # the structural problem (missing image) is found when the dataset is opened ...
-    assert src.episode_names == ["episode_000001"]
-    assert len(src.skipped) == 1 and src.skipped[0].episode == "episode_000000"
-    assert "001_color_0.jpg" in src.skipped[0].reason
-    # ... the bad taxel count when the episode's arrays are loaded
     with pytest.raises(DatasetError, match="expected 1062 taxels"):
-        src.episode_arrays(0)
+        open_dataset(two_episodes).episode_arrays(1)
+    src = open_dataset(two_episodes, skip_bad=True)
+    # with skip_bad every episode's arrays are read when the dataset opens: the bad taxel count leaves
+    # the episode out before anything splits the dataset
+    assert src.episode_names == ["episode_000000"] and src.episode_lengths == [4]
+    assert len(src.skipped) == 1 and src.skipped[0].episode == "episode_000001"
+    assert "expected 1062 taxels" in src.skipped[0].reason
+    (two_episodes / "episode_000000" / "colors" / "001_color_0.jpg").unlink()  # a structural problem
+    with pytest.raises(DatasetError, match="every episode is bad"):
+        open_dataset(two_episodes, skip_bad=True)
 
 
 def test_source_pickles(two_episodes):

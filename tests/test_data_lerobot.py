@@ -383,3 +383,52 @@ def test_convert_skip_bad(tmp_path):
     dst, skipped = convert_to_lerobot(tmp_path / "d50", tmp_path / "lr", skip_bad=True)
     assert [s.episode for s in skipped] == ["episode_000000"]
     assert open_dataset(dst).episode_lengths == [4]
+
+
+@pytest.mark.parametrize("codec,lengths", [("h264", [1, 2, 3, 6]), ("av1", [3, 30])])
+def test_writer_short_first_episodes(tmp_path, codec, lengths):
+    # The encoders buffer their first frames: the video file may not exist yet after a short episode.
+    eps = [synthetic_episode(n, height=H, width=W, seed=i) for i, n in enumerate(lengths)]
+    with LeRobotWriter(tmp_path / "lr", fps=FPS, codec=codec) as w:
+        for e in eps:
+            w.add_episode(**e)
+    src = open_dataset(tmp_path / "lr")
+    assert src.episode_lengths == lengths
+    for i, e in enumerate(eps):
+        for f in range(lengths[i]):
+            assert _psnr(src.read_images(i, f)["right"], e["images"]["right"][f]) > 30, (i, f)
+
+
+def test_writer_image_stats_weight_episodes_by_frames(tmp_path):
+    def solid(n, value):
+        e = synthetic_episode(n, height=16, width=16)
+        e["images"] = {c: np.full((n, 16, 16, 3), value, dtype=np.uint8) for c in ("left", "right")}
+        return e
+
+    with LeRobotWriter(tmp_path / "lr", fps=FPS, video=False) as w:
+        w.add_episode(**solid(2, 0))
+        w.add_episode(**solid(64, 255))
+    stats = json.loads((tmp_path / "lr/meta/stats.json").read_text())
+    mean = np.asarray(stats["observation.images.left"]["mean"]).reshape(3)
+    np.testing.assert_allclose(mean, 64 / 66, rtol=1e-9)  # the frame-weighted mean of 0 and 1
+    assert stats["observation.images.left"]["count"] == [66]
+    meta = pq.read_table(tmp_path / "lr/meta/episodes/chunk-000/file-000.parquet").to_pydict()
+    assert meta["stats/observation.images.left/count"] == [[2], [64]]
+
+
+def test_writer_parquet_carries_huggingface_features(tmp_path):
+    e = synthetic_episode(3, height=16, width=16)
+    with LeRobotWriter(tmp_path / "png", fps=FPS, video=False) as w:
+        w.add_episode(**e)
+    schema = pq.read_schema(tmp_path / "png/data/chunk-000/file-000.parquet")
+    hf = json.loads(schema.metadata[b"huggingface"])["info"]["features"]
+    assert hf["observation.images.left"] == {"_type": "Image"}
+    assert hf["observation.state"] == {
+        "feature": {"dtype": "float32", "_type": "Value"},
+        "length": 28,
+        "_type": "List",
+    }
+    assert hf["observation.tactile.right"]["length"] == 1062
+    assert hf["timestamp"] == {"dtype": "float32", "_type": "Value"}
+    assert hf["task_index"] == {"dtype": "int64", "_type": "Value"}
+    assert set(hf) == set(schema.names)

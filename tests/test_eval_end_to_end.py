@@ -35,7 +35,10 @@ def test_record_train_eval(tmp_path):
     args = ["eval", "--checkpoint", str(checkpoints[-1]), "--task", "lid_press", "--episodes", "1"]
     assert main([*args, "--max-steps", "4", "--n-videos", "1", "--out", str(report)]) == 0
     info = json.loads((report / "eval_info.json").read_text())
+    # Trained on lid_press (task index 1) and evaluated on it: the checkpoint says so, and no warning.
+    assert json.loads((checkpoints[-1] / "normalization.json").read_text())["task_indices"] == [1]
+    assert info["warnings"] == [] and info["adapter"] is None  # no adapter: JSON null, not "None"
     (episode,) = info["episodes"]
     assert episode["error"] is None and episode["steps"] == 4  # the trained policy ran every step
-    assert episode["failure"] in (None, "timeout") and (report / "summary.md").is_file()
+    assert episode["failure"] != "error" and (report / "summary.md").is_file()  # the task's own outcome
     assert len(list((report / "videos").glob("*.mp4"))) == 1

@@ -41,6 +41,17 @@ def test_summary_counts_stages_and_failures(tmp_path):
     assert paths["summary"].read_text().startswith("## t: 1/4")
 
 
+def test_stages_are_counted_from_their_own_conditions():
+    # pick_place-like: the block was knocked upward (stage 2 held) while the plate never moved (stage 1 did
+    # not); the cumulative stage is 0. Counted from its own condition, stage 2 is reached and stage 1 is not.
+    knocked = EpisodeResult(0, 0, False, 0, STAGES, "timeout", 100, 1.0, stages_reached=(False, True, False))
+    cumulative = _result(1, 1, "timeout")  # no stages_reached: the old cumulative count stands
+    s = summarize([knocked, cumulative], "t")
+    assert [p["reached"] for p in s["per_stage"]] == [1, 1, 0]
+    assert knocked.to_json()["stages_reached"] == [False, True, False]
+    assert cumulative.to_json()["stages_reached"] == [True, False, False]
+
+
 def test_compose_frame_has_even_size():
     obs = {
         "observation.images.left": np.zeros((47, 63, 3), np.uint8),

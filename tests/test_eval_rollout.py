@@ -10,6 +10,7 @@ import pytest
 
 import deco.sim  # noqa: F401
 from deco.cli import main
+from deco.eval.commands import untrained_task_warning
 from deco.eval.report import write_report
 from deco.eval.rollout import expert_factory, run_episodes
 from deco.sim.robot import home_action
@@ -61,6 +62,7 @@ def test_expert_episodes_succeed_with_videos(tmp_path):
                            image_size=(48, 64))  # fmt: skip
     assert [r.episode for r in results] == [0, 1] and [r.seed for r in results] == [3, 4]
     assert all(r.success and r.failure is None and r.stage == 3 for r in results)
+    assert all(r.to_json()["stages_reached"] == [True, True, True] for r in results)
     assert results[0].video is not None and results[1].video is None
     with av.open(results[0].video) as c:
         frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
@@ -105,3 +107,15 @@ def test_sim_expert_command_prints_and_writes_the_report(tmp_path, capsys):
 def test_eval_command_refuses_a_missing_checkpoint(tmp_path):
     with pytest.raises(SystemExit, match="not a directory"):
         main(["eval", "--checkpoint", str(tmp_path / "nope"), "--task", "lid_press", "--episodes", "1"])
+
+
+def test_warns_when_the_task_index_was_never_trained(tmp_path, capsys):
+    stats = {"task_names": ["pick_place", "lid_press"], "task_indices": [0]}
+    (tmp_path / "normalization.json").write_text(json.dumps(stats))
+    warning = untrained_task_warning(tmp_path, None, "lid_press")
+    assert warning is not None and "task index 1" in warning and "0 (pick_place)" in warning
+    assert untrained_task_warning(tmp_path, None, "pick_place") is None
+    (tmp_path / "normalization.json").write_text(
+        json.dumps({"task_names": ["x"]})
+    )  # written before the record
+    assert untrained_task_warning(tmp_path, None, "lid_press") is None

@@ -4,6 +4,7 @@ import math
 import pytest
 import torch
 
+from deco.baselines.policies import build_network
 from deco.config import PRESETS, ModelConfig, get_preset
 from deco.model import DECO, count_parameters, is_plugin_parameter, mark_trainable
 from deco.model.layers import Rope2D, apply_rope
@@ -188,4 +189,4 @@ def test_timestep_embedding_uses_raw_time_sin_first():
 def test_presets_all_build_and_validate():
     for name, preset in PRESETS.items():
         if name.startswith(("debug", "sim-small")):
-            DECO(preset.model)
+            build_network(preset.model)  # DECO, or a baseline (deco.baselines)

@@ -6,9 +6,8 @@ import sys
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
 
 
-def test_quickstart_pipeline_at_toy_size_through_the_cli(tmp_path):
-    out = tmp_path / "qs"
-    r = subprocess.run(
+def _quickstart(out, *extra):
+    return subprocess.run(
         [
             sys.executable,
             "-m",
@@ -18,38 +17,93 @@ def test_quickstart_pipeline_at_toy_size_through_the_cli(tmp_path):
             str(out),
             "--preset",
             "debug",
+            "--tasks",
+            "lid_press",
             "--demos",
-            "3",
+            "1",
             "--vision-steps",
             "2",
             "--plugin-steps",
             "2",
             "--eval-episodes",
             "1",
-            "--n-videos",
-            "1",
+            "--image-size",
+            "64",
+            "64",
+            *extra,
         ],
         capture_output=True,
         text=True,
         env=ENV,
         timeout=600,
     )
+
+
+def test_quickstart_pipeline_at_toy_size_through_the_cli(tmp_path):
+    out = tmp_path / "qs"
+    r = _quickstart(out)
     assert r.returncode == 0, r.stderr[-3000:]
+    # It ends with the result table and the time of every step.
+    assert "| DECO.p | `lid_press` |" in r.stdout and "| train:DECO |" in r.stdout and "| total |" in r.stdout
     report = (out / "report.md").read_text()
     for piece in (
         "Closed-loop success",
         "Wilson 95%",
         "DECO.p",
-        "Parameters",
         "Inference latency",
-        "loss_vision.png",
+        "loss_DECO.png",
+        "## Time",
     ):
         assert piece in report, piece
     data = json.loads((out / "report.json").read_text())
-    assert set(data["evals"]) == {"vision", "plugin"}
-    assert data["evals"]["vision"]["episodes"] == 1
-    assert data["params"]["plugin"]["trainable"] < data["params"]["plugin"]["total"]
-    assert (out / "loss_vision.png").is_file() and (
-        out / "plugin" / "adapter" / "adapter.safetensors"
+    rows = {r["policy"]: r for r in data["rows"]}
+    assert set(rows) == {"DECO", "DECO.p"} and rows["DECO"]["eval"]["episodes"] == 1
+    assert rows["DECO.p"]["trainable_params"] < rows["DECO.p"]["total_params"]
+    assert (out / "loss_DECO.png").is_file() and (
+        out / "runs" / "DECO.p" / "adapter" / "adapter.safetensors"
     ).is_file()
-    assert list((out / "eval_plugin" / "videos").glob("*.mp4"))
+    assert list((out / "evals" / "DECO.p" / "lid_press" / "videos").glob("*.mp4"))
+    # Run again: every step is kept, nothing is redone.
+    again = _quickstart(out)
+    assert again.returncode == 0 and again.stdout.count("done before, kept") == 5
+
+
+def test_interrupted_quickstart_stops_as_a_whole_and_resumes(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "qs"
+    cmd = [
+        sys.executable,
+        "-m",
+        "deco",
+        "quickstart",
+        "--out",
+        str(out),
+        "--preset",
+        "debug",
+        "--tasks",
+        "lid_press",
+        "--demos",
+        "1",
+        "--vision-steps",
+        "400",
+        "--plugin-steps",
+        "2",
+        "--eval-episodes",
+        "1",
+        "--image-size",
+        "64",
+        "64",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
+    deadline = time.time() + 300
+    while time.time() < deadline and not (out / "runs" / "DECO" / "metrics.jsonl").is_file():
+        time.sleep(0.5)
+    time.sleep(2)
+    proc.send_signal(signal.SIGINT)
+    text, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 130, text[-3000:]
+    assert "run the same command to resume" in text
+    assert not (out / "runs" / "DECO.p").exists()  # the next stage did not start on a half-trained base
+    assert (out / "runs" / "DECO" / "checkpoints" / "latest.json").is_file()

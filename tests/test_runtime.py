@@ -10,7 +10,7 @@ from deco.constants import ACTION, OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data.transforms import letterbox, resize
 from deco.model.deco import DECO
 from deco.policy import DecoPolicy
-from deco.runtime import ObservationError, Policy, TemporalEnsembler
+from deco.runtime import ObservationError, PolicyRuntime, TemporalEnsembler
 
 DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30, "resize": "letterbox"}
 CAMERA_HW = (48, 80)  # a camera size unlike the model's 64x64, so fitting matters
@@ -103,7 +103,7 @@ def _training_batch(obs: dict, fit, size=(64, 64)) -> dict:
 @pytest.mark.parametrize("mode,fit", [("letterbox", letterbox), ("resize", resize)])
 def test_chunk_equals_the_network_on_the_training_preprocessing(tmp_path, mode, fit):
     path = make_checkpoint(tmp_path / "ckpt", resize_mode=mode)
-    policy = Policy.from_checkpoint(path)
+    policy = PolicyRuntime.from_checkpoint(path)
     obs = make_obs()
     noise = torch.randn(8, 28, generator=torch.Generator().manual_seed(5))
     chunk = policy.predict_action_chunk(obs, noise=noise)
@@ -121,7 +121,7 @@ def test_chunk_equals_the_network_on_the_training_preprocessing(tmp_path, mode, 
 
 
 def test_actions_depend_on_every_input(ckpt):
-    policy = Policy.from_checkpoint(ckpt)
+    policy = PolicyRuntime.from_checkpoint(ckpt)
     obs = make_obs()
     noise = torch.zeros(8, 28)
     base = policy.predict_action_chunk(obs, noise=noise)
@@ -135,7 +135,7 @@ def test_actions_depend_on_every_input(ckpt):
 
 def test_plugin_adapter_scales_taxels_like_training(ckpt, tmp_path):
     adapter = make_adapter(ckpt, tmp_path / "adapter")
-    policy = Policy.from_checkpoint(ckpt, adapter, seed=0)
+    policy = PolicyRuntime.from_checkpoint(ckpt, adapter, seed=0)
     assert set(policy.features) >= {tactile_key("left"), tactile_key("right")}
     obs = make_obs(tactile=True)
     noise = torch.randn(8, 28, generator=torch.Generator().manual_seed(2))
@@ -156,21 +156,23 @@ def test_plugin_adapter_scales_taxels_like_training(ckpt, tmp_path):
 
 
 def test_seeded_sampling_is_reproducible_and_reset_rewinds(ckpt):
-    a, b = Policy.from_checkpoint(ckpt, seed=3), Policy.from_checkpoint(ckpt, seed=3)
+    a, b = PolicyRuntime.from_checkpoint(ckpt, seed=3), PolicyRuntime.from_checkpoint(ckpt, seed=3)
     obs = make_obs()
     first, second = a.predict_action_chunk(obs), a.predict_action_chunk(obs)
     np.testing.assert_array_equal(first, b.predict_action_chunk(obs))
     assert np.abs(first - second).max() > 1e-3  # the stream moves on
     a.reset()
     np.testing.assert_array_equal(a.predict_action_chunk(obs), first)
-    other = Policy.from_checkpoint(ckpt, seed=4).predict_action_chunk(obs)
+    other = PolicyRuntime.from_checkpoint(ckpt, seed=4).predict_action_chunk(obs)
     assert np.abs(other - first).max() > 1e-3
     g = torch.Generator().manual_seed(3)
-    np.testing.assert_array_equal(Policy.from_checkpoint(ckpt).predict_action_chunk(obs, generator=g), first)
+    np.testing.assert_array_equal(
+        PolicyRuntime.from_checkpoint(ckpt).predict_action_chunk(obs, generator=g), first
+    )
 
 
 def test_sessions_share_the_network_but_not_the_action_state(ckpt):
-    policy = Policy.from_checkpoint(ckpt, seed=0)
+    policy = PolicyRuntime.from_checkpoint(ckpt, seed=0)
     s1, s2 = policy.session(), policy.session()
     assert s1.net is policy.net and s2.net is policy.net
     obs = make_obs()
@@ -182,8 +184,8 @@ def test_sessions_share_the_network_but_not_the_action_state(ckpt):
 @pytest.mark.parametrize("stride", [1, 2])
 def test_select_action_replans_every_n_action_steps_with_stride(ckpt, stride):
     n = 3
-    policy = Policy.from_checkpoint(ckpt, seed=0, n_action_steps=n, action_stride=stride)
-    ref = Policy.from_checkpoint(ckpt, seed=0)
+    policy = PolicyRuntime.from_checkpoint(ckpt, seed=0, n_action_steps=n, action_stride=stride)
+    ref = PolicyRuntime.from_checkpoint(ckpt, seed=0)
     obs = [make_obs(i) for i in range(2 * n)]
     got = np.stack([policy.select_action(o) for o in obs])  # [2n, A]
     # chunk 1 comes from obs[0], chunk 2 from obs[n]: the observations in between are not used
@@ -219,8 +221,8 @@ def test_temporal_ensembler_matches_acts_definition():
 
 def test_select_action_with_temporal_ensembling(ckpt):
     coeff, stride = 0.1, 2
-    policy = Policy.from_checkpoint(ckpt, seed=0, temporal_ensemble_coeff=coeff, action_stride=stride)
-    ref = Policy.from_checkpoint(ckpt, seed=0)
+    policy = PolicyRuntime.from_checkpoint(ckpt, seed=0, temporal_ensemble_coeff=coeff, action_stride=stride)
+    ref = PolicyRuntime.from_checkpoint(ckpt, seed=0)
     obs = [make_obs(i) for i in range(6)]
     got = [policy.select_action(o) for o in obs]
     plans = [ref.predict_action_chunk(o)[::stride].astype(np.float64) for o in obs]
@@ -229,13 +231,13 @@ def test_select_action_with_temporal_ensembling(ckpt):
 
 
 def test_action_queue_settings_are_checked(ckpt):
-    assert Policy.from_checkpoint(ckpt).n_action_steps == 4  # half of the debug chunk of 8
+    assert PolicyRuntime.from_checkpoint(ckpt).n_action_steps == 4  # half of the debug chunk of 8
     with pytest.raises(ValueError, match=r"n_action_steps must be in \[1, 4\]"):
-        Policy.from_checkpoint(ckpt, n_action_steps=5, action_stride=2)
+        PolicyRuntime.from_checkpoint(ckpt, n_action_steps=5, action_stride=2)
     with pytest.raises(ValueError, match="must be 1"):
-        Policy.from_checkpoint(ckpt, n_action_steps=4, temporal_ensemble_coeff=0.1)
+        PolicyRuntime.from_checkpoint(ckpt, n_action_steps=4, temporal_ensemble_coeff=0.1)
     with pytest.raises(ValueError, match="action_stride"):
-        Policy.from_checkpoint(ckpt, action_stride=0)
+        PolicyRuntime.from_checkpoint(ckpt, action_stride=0)
 
 
 BAD = [
@@ -259,13 +261,13 @@ BAD = [
 
 @pytest.mark.parametrize("name,corrupt,message", BAD, ids=[b[0] for b in BAD])
 def test_bad_observations_say_what_was_expected_and_found(ckpt, name, corrupt, message):
-    policy = Policy.from_checkpoint(ckpt)
+    policy = PolicyRuntime.from_checkpoint(ckpt)
     with pytest.raises(ObservationError, match=message):
         policy.predict_action_chunk(corrupt(make_obs()))
 
 
 def test_every_problem_is_reported_at_once_and_good_variants_pass(ckpt):
-    policy = Policy.from_checkpoint(ckpt)
+    policy = PolicyRuntime.from_checkpoint(ckpt)
     obs = make_obs()
     bad = {**obs, OBS_STATE: np.zeros(3), TASK_INDEX: -1}
     del bad[image_key("left")]
@@ -282,7 +284,7 @@ def test_every_problem_is_reported_at_once_and_good_variants_pass(ckpt):
 
 
 def test_metadata_describes_the_checkpoint(ckpt):
-    meta = Policy.from_checkpoint(ckpt, action_stride=2).metadata
+    meta = PolicyRuntime.from_checkpoint(ckpt, action_stride=2).metadata
     assert meta["checkpoint_sha256"] == read_checkpoint_config(ckpt)["weights_sha256"]
     assert meta["preset"] == "debug" and meta["fps"] == 30 and meta["chunk_size"] == 8
     assert meta["action_shape"] == [8, 28] and meta["cameras"] == ["left", "right"]
@@ -295,7 +297,25 @@ def test_metadata_describes_the_checkpoint(ckpt):
     assert meta["n_action_steps"] == 2 and meta["action_stride"] == 2 and meta["resize"] == "letterbox"
 
 
-def test_public_name_is_deco_policy_policy():
-    import deco.policy
+def test_policy_module_does_not_import_the_runtime():
+    """deco.policy (the network) and deco.runtime (its wrapper) must not import each other."""
+    import subprocess
+    import sys
 
-    assert deco.policy.Policy is Policy
+    code = "import sys, deco.policy; assert 'deco.runtime' not in sys.modules; assert not hasattr(deco.policy, 'Policy')"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_training_the_same_network_after_serving_it_works(ckpt):
+    """Rope2D caches its tables: built under the runtime's inference_mode, they must still be usable in a
+    training step of the same network object (no 'Inference tensors cannot be saved for backward')."""
+    from helpers import random_batch
+
+    policy = PolicyRuntime.from_checkpoint(ckpt, seed=0)
+    policy.predict_action_chunk(make_obs(0))  # first call: builds the RoPE tables under inference_mode
+    net = policy.net.train()
+    loss, _ = net.compute_loss(random_batch(net.cfg, b=2), generator=torch.Generator().manual_seed(0))
+    loss.backward()
+    grads = [p.grad for p in net.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads if g is not None)
+    assert any(g is not None and g.abs().sum() > 0 for g in grads)

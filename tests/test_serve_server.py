@@ -15,7 +15,7 @@ from websockets.exceptions import ConnectionClosedError
 from deco.checkpoint import read_checkpoint_config
 from deco.cli import main
 from deco.constants import OBS_STATE, TASK_INDEX, image_key
-from deco.runtime import Policy
+from deco.runtime import PolicyRuntime
 from deco.serve import wire
 from deco.serve.client import PolicyClient, ServerError, open_connection
 from deco.serve.server import PolicyServer
@@ -37,15 +37,15 @@ def ckpt(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def server(ckpt):
-    policy = Policy.from_checkpoint(ckpt, seed=SEED)
+    policy = PolicyRuntime.from_checkpoint(ckpt, seed=SEED)
     with PolicyServer(policy, port=0, max_message_bytes=LIMIT).run_in_thread() as running:
         yield running
 
 
 @pytest.fixture(scope="module")
 def expected(ckpt):
-    """What a fresh seeded connection must answer to OBS[0], OBS[1], ...: a local Policy's chunks."""
-    local = Policy.from_checkpoint(ckpt, seed=SEED)
+    """What a fresh seeded connection must answer to OBS[0], OBS[1], ...: a local PolicyRuntime's chunks."""
+    local = PolicyRuntime.from_checkpoint(ckpt, seed=SEED)
     return [local.predict_action_chunk(o) for o in OBS]
 
 
@@ -98,7 +98,7 @@ def test_our_client_infers_resets_and_steps_its_own_queue(server, ckpt, expected
         client.reset()
         assert_same(client.infer(OBS[0])["actions"], expected[0])
         client.reset()
-        local = Policy.from_checkpoint(ckpt, seed=SEED)
+        local = PolicyRuntime.from_checkpoint(ckpt, seed=SEED)
         for obs in OBS:  # n_action_steps = 4: replans at OBS[0] and OBS[4]
             assert_same(client.select_action(obs), local.select_action(obs))
 
@@ -137,12 +137,6 @@ BAD_FRAMES = [
     ("bad mode", wire.packb({**OBS[0], "mode": "turbo"}), "BadMessage", "'mode' must be one of"),
     ("bad reset", wire.packb({"reset": "yes"}), "BadMessage", "'reset' must be true or false"),
     ("empty", wire.packb({}), "BadMessage", "empty request"),
-    (
-        "over size",
-        wire.packb({**OBS[0], image_key("left"): np.zeros((300, 300, 3), np.uint8)}),
-        "MessageTooLarge",
-        f"limit of {LIMIT} bytes",
-    ),
 ]
 
 
@@ -176,9 +170,9 @@ def test_our_client_raises_server_error_with_the_type(server):
         assert client.infer(OBS[0])["actions"].shape == (8, 28)
 
 
-def test_a_message_over_the_hard_limit_closes_only_that_connection(server, expected):
+def test_a_message_over_the_limit_closes_only_that_connection(server, expected):
     ws = _raw(server.port)
-    ws.send(b"\x00" * (4 * LIMIT + 1))
+    ws.send(wire.packb({**OBS[0], image_key("left"): np.zeros((300, 300, 3), np.uint8)}))  # > LIMIT
     with pytest.raises(ConnectionClosedError) as info:
         ws.recv()
     assert info.value.rcvd is not None and info.value.rcvd.code == 1009  # message too big
@@ -215,20 +209,20 @@ def test_many_clients_at_once_each_with_its_own_stream(server, expected):
             assert_same(got, want, err_msg=f"client {i}")
 
 
-class GatedPolicy(Policy):
+class GatedPolicy(PolicyRuntime):
     """The real policy, held inside inference until the test lets it go."""
 
     entered = threading.Event()
     release = threading.Event()
 
-    def predict_action_chunk(self, obs, **kw):
+    def predict_batch(self, batches, noise):
         self.entered.set()
         assert self.release.wait(30)
-        return super().predict_action_chunk(obs, **kw)
+        return super().predict_batch(batches, noise)
 
 
 def test_inference_runs_off_the_event_loop(ckpt):
-    policy = GatedPolicy(Policy.from_checkpoint(ckpt).net)
+    policy = GatedPolicy(PolicyRuntime.from_checkpoint(ckpt).net)
     with PolicyServer(policy, port=0).run_in_thread() as running:
         replies = []
         busy = PolicyClient("127.0.0.1", running.port)
@@ -262,7 +256,7 @@ def test_binds_to_loopback_by_default(server):
     assert server.server._server.sockets[0].getsockname()[0] == "127.0.0.1"
     with pytest.raises(urllib.error.HTTPError) as info:  # plain HTTP elsewhere is not served
         urllib.request.urlopen(f"http://127.0.0.1:{server.port}/other", timeout=10)
-    assert info.value.code == 426
+    assert info.value.code == 404  # only / (the websocket) and /healthz are served
     info.value.close()  # an open HTTP response would hold the server's shutdown for close_timeout
 
 

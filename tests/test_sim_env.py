@@ -82,8 +82,8 @@ def test_step_before_reset_and_truncation():
 
 
 def test_registry_holds_real_tasks_and_suggests_names():
-    assert set(TASKS) == {"pick_place", "lid_press"}
-    assert sorted(t.task_index for t in TASKS.values()) == [0, 1]
+    assert set(TASKS) == {"pick_place", "lid_press", "plug_insert"}
+    assert sorted(t.task_index for t in TASKS.values()) == [0, 1, 2]
     for name in TASKS:
         task = get_task(name)
         assert task.max_steps <= 400 and len(task.stages) >= 2

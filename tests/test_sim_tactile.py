@@ -9,6 +9,7 @@ import pytest
 import deco.sim  # noqa: F401
 from deco.constants import INSPIRE_HAND, tactile_key
 from deco.sim.env import DecoSimEnv
+from deco.sim.experts import make_expert
 from deco.sim.robot import pad_geom_name
 from deco.sim.tactile import GAIN, _convex_hull, _distance_to_hull
 
@@ -32,7 +33,7 @@ def _pad_sums(taxels: np.ndarray) -> dict[str, float]:
 def grasp():
     """The pick_place expert's right hand closed on the block, and the readings before it touched."""
     env = DecoSimEnv("pick_place", render=False)
-    expert = env.task.make_expert(env)
+    expert = make_expert(env)
     obs, _ = env.reset(seed=3)
     expert.reset()
     before = obs[tactile_key("right")].copy()
@@ -62,7 +63,7 @@ def test_scripted_grasp_raises_contacting_pads_and_leaves_the_rest_at_zero(grasp
 
 def test_pressing_harder_reads_higher():
     env = DecoSimEnv("lid_press", render=False)
-    expert = env.task.make_expert(env)
+    expert = make_expert(env)
     obs, _ = env.reset(seed=0)
     expert.reset()
     forces = []

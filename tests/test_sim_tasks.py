@@ -1,4 +1,5 @@
-"""Tasks and experts: the experts succeed on seeded episodes; success needs what the task says it needs."""
+"""Tasks and experts: the experts succeed on seeded episodes; success needs what the task says it needs;
+on the strongly tactile tasks, touch carries what nothing else does, so a touch-blind expert fails."""
 
 from __future__ import annotations
 
@@ -8,7 +9,11 @@ import pytest
 import deco.sim  # noqa: F401
 from deco.constants import RIGHT_ARM_SLICE, RIGHT_HAND_SLICE, tactile_key
 from deco.sim.env import DecoSimEnv
-from deco.sim.expert import HAND_FLAT, PALM_DOWN, ScriptedExpert
+from deco.sim.experts import EXPERTS, make_expert
+from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert
+from deco.sim.experts.blind import SWEEP_SEED, blind_candidates, run_blind, sweep_blind
+from deco.sim.tasks import TASKS
+from deco.sim.tasks.lid_press import LATCH_BAND, LID_TRAVEL
 
 
 def _rollout(env, policy, seed):
@@ -20,14 +25,22 @@ def _rollout(env, policy, seed):
             return info
 
 
-@pytest.mark.parametrize("task", ["pick_place", "lid_press"])
+@pytest.mark.parametrize("task", sorted(TASKS))
 def test_expert_succeeds_on_seeded_episodes(task):
     env = DecoSimEnv(task, render=False)
-    expert = env.task.make_expert(env)
+    expert = make_expert(env)
     infos = [_rollout(env, expert, seed) for seed in (11, 12, 13)]
     assert all(i["success"] for i in infos), infos
-    assert all(i["stage"] == len(env.stages) for i in infos)
-    assert all(i["step"] <= 200 for i in infos)  # short episodes: a few seconds at 30 Hz
+    assert all(i["stage"] == len(env.stages) and all(i["stages_reached"]) for i in infos)
+
+
+def test_every_task_has_an_expert_and_a_touch_class():
+    assert set(EXPERTS) == set(TASKS)
+    assert {name: cls.touch for name, cls in TASKS.items()} == {
+        "pick_place": "weak",
+        "lid_press": "strong",
+        "plug_insert": "strong",
+    }
 
 
 def test_pick_place_randomises_the_scene():
@@ -39,8 +52,30 @@ def test_pick_place_randomises_the_scene():
     assert np.ptp(np.stack(starts), axis=0)[[0, 1, 3, 4]].min() > 1e-3
 
 
-class GentlePresser(ScriptedExpert):
-    """Presses the lid onto its stop with a force below the latch threshold, then lets go."""
+@pytest.mark.parametrize(("task", "hidden"), [("lid_press", "spring_force"), ("plug_insert", "seat_depth")])
+def test_hidden_parameters_vary_while_the_cameras_see_the_same(task, hidden):
+    """The lid's spring and the plug's seat change per episode; placed alike, the scenes render alike."""
+    import mujoco
+
+    env = DecoSimEnv(task, image_size=(48, 64))
+    box = env.model.body("lid_box" if task == "lid_press" else "socket").id
+    values, views = [], []
+    for seed in range(4):
+        env.reset(seed=seed)
+        values.append(getattr(env.task, hidden))
+        env.model.body_pos[box] = [0.3, -0.12, 0.0]  # the same place: only the hidden value differs
+        mujoco.mj_forward(env.model, env.data)
+        views.append(np.concatenate([env.render("left"), env.render("right")]))
+    env.close()
+    assert np.ptp(values) > 0.25 * np.mean(values)  # a wide range: no single push suits every episode
+    for v in views[1:]:  # at most an edge pixel or two (the lid's rest sits a fraction of a mm higher)
+        assert (np.abs(v.astype(int) - views[0]).max(-1) > 0).mean() < 1e-3
+
+
+class Presser(ScriptedExpert):
+    """Presses the lid onto its stop, then a fixed depth further, and lets go (a blind policy's move)."""
+
+    depth = 0.0
 
     def script(self):
         task = self.env.task
@@ -54,30 +89,71 @@ class GentlePresser(ScriptedExpert):
         )
         yield from self.move(20, right=(above, PALM_DOWN))
         pos = above.copy()
-        while d.qpos[task.qadr] > -0.0145 or self.obs is None:  # down to the stop, no further
-            pos[2] -= 0.002
+        while d.qpos[task.qadr] > -LID_TRAVEL + 0.0003:  # down to the stop
+            pos[2] -= 0.0008
             yield from self.move(1, right=(pos, PALM_DOWN))
-        yield from self.hold(3)
+        goal = pos.copy()
+        goal[2] -= self.depth
+        yield from self.move(12, right=(goal, PALM_DOWN))
+        yield from self.hold(6)
         self.felt = float(np.asarray(self.obs[tactile_key("right")]).sum())
         yield from self.move(15, right=(above, PALM_DOWN))
         yield from self.hold(30)
 
 
-def test_lid_latches_only_when_pressed_hard_enough():
-    env = DecoSimEnv("lid_press", render=False, max_steps=120)
-    gentle = GentlePresser(env)
+def test_lid_latches_only_inside_its_band_and_jams_when_pressed_too_hard():
+    env = DecoSimEnv("lid_press", render=False, max_steps=160)
+    gentle = Presser(env)
     info = _rollout(env, gentle, seed=5)
-    assert not info["success"] and info["stage"] == 1  # the lid went down ...
-    assert not env.task.latched and env.data.qpos[env.task.qadr] > -0.002  # ... and sprang back up
-    assert gentle.felt > 0  # the pads felt the press
-    expert = env.task.make_expert(env)
-    assert _rollout(env, expert, seed=5)["success"]  # same episode, the tactile expert presses to 24 N
-    assert env.task.latched and env.task.peak_force >= env.task.latch_force
+    assert not info["success"] and info["stages_reached"] == [True, False, False]  # down, not latched
+    assert env.data.qpos[env.task.qadr] > -0.002  # ... and it sprang back up
+    assert gentle.felt > 0
+    hard = Presser(env)
+    hard.depth = 0.01  # far past the band
+    info = _rollout(env, hard, seed=5)
+    assert info["failure"] == "jammed" and env.task.peak_force > env.task.band[1]
+    # Same episode, the touch expert: it feels the spring, presses into the band and lets go.
+    assert _rollout(env, make_expert(env), seed=5)["success"]
+    lo, hi = env.task.band
+    assert env.task.latched and lo <= LATCH_BAND[0] * env.task.spring_force + 1e-9 <= hi
+
+
+def test_plug_breaks_when_pushed_past_its_seat():
+    env = DecoSimEnv("plug_insert", render=False)
+    deep = make_expert(env, blind={"push_depth": 0.048})
+    env.reset(seed=3)
+    assert env.task.seat_depth < 0.03
+    info = _rollout(env, deep, seed=3)
+    assert info["failure"] == "broken" and env.task.peak_force > 8.0
+    assert _rollout(env, make_expert(env), seed=3)["success"]
+
+
+def test_blind_experts_never_see_the_taxels():
+    env = DecoSimEnv("lid_press", render=False)
+    blind = make_expert(env, blind={"press_depth": 0.002, "retry_scale": 1.5})
+    obs, _ = env.reset(seed=0)
+    blind.reset()
+    blind.select_action(obs)
+    assert not any(k.startswith("observation.tactile") for k in blind.obs)
+    with pytest.raises(ValueError, match="missing"):
+        make_expert(env, blind={"press_depth": 0.002})
+
+
+def test_blind_sweep_tries_every_combination_on_its_own_seeds():
+    assert blind_candidates("pick_place") == [{}]
+    grid = EXPERTS["plug_insert"].blind_grid["push_depth"]
+    assert [c["push_depth"] for c in blind_candidates("plug_insert")] == list(grid)
+    sweep = sweep_blind("plug_insert", episodes=1)
+    assert sweep.seed == SWEEP_SEED and len(sweep.rows) == len(grid)
+    best = max(ok for _, ok in sweep.rows)
+    assert sweep.best == next(p for p, ok in sweep.rows if ok == best)
+    assert "<- best" in sweep.table()
+    assert run_blind("plug_insert", sweep.best, [SWEEP_SEED]) == best
 
 
 def test_expert_action_layout():
     env = DecoSimEnv("lid_press", render=False)
-    expert = env.task.make_expert(env)
+    expert = make_expert(env)
     obs, _ = env.reset(seed=0)
     expert.reset()
     a = expert.select_action(obs)

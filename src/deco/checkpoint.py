@@ -9,7 +9,10 @@
     ADAPTER/adapter.safetensors  only the plug-in parameters (tactile encoder, tactile K/V, adapters)
     ADAPTER/normalization.json
 
-Nothing here unpickles: a checkpoint cannot run code.
+Nothing here unpickles: a checkpoint cannot run code. Loading reads only the files above, checks every
+tensor's name, shape and dtype, verifies the content hashes and refuses non-finite weights; every damaged
+file is a CheckpointError that names it. `model.pretrained` is ignored at load (the trunk's weights are in
+model.safetensors), so a checkpoint never makes the loader download or read anything else.
 """
 
 from __future__ import annotations
@@ -24,9 +27,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from deco.config import ModelConfig, model_config_from_dict, to_dict
+from deco.config import model_config_from_dict, to_dict
 from deco.model.deco import DECO, is_plugin_parameter
 
 CHECKPOINT_FORMAT = "deco-checkpoint"
@@ -51,9 +55,23 @@ def _plain(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: v.detach().cpu().contiguous() for k, v in state.items()}
 
 
+def remove_stale_staging(final: Path) -> None:
+    """Remove what killed writes of `final` left behind: `.NAME.*.tmp` files and folders next to it.
+
+    Only one process writes a given path (rank 0 of a run), so any such entry is dead."""
+    if not final.parent.is_dir():
+        return
+    for entry in final.parent.glob(f".{final.name}.*.tmp"):
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+
+
 def write_json(path: Path, data: Any) -> None:
     """Atomic JSON write: temp file in the same folder, fsync, rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(data, f, indent=2)
@@ -66,6 +84,7 @@ def write_safetensors(
     path: Path, state: Mapping[str, torch.Tensor], metadata: dict[str, str] | None = None
 ) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     save_file(_plain(state), tmp, metadata=metadata)
@@ -74,11 +93,36 @@ def write_safetensors(
     os.replace(tmp, path)
 
 
-def read_json(path: Path) -> dict[str, Any]:
+def read_json(path: Path, *, finite: bool = False) -> dict[str, Any]:
+    """A JSON object from a file; CheckpointError naming the file when it is missing, not JSON or not
+    an object (or, with `finite`, holds NaN or Infinity: never valid in a config or in statistics)."""
     if not path.is_file():
         raise CheckpointError(f"missing file {path}")
-    with open(path) as f:
-        return json.load(f)
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f, parse_constant=_refuse_constant if finite else None)
+    except (ValueError, OSError) as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise CheckpointError(f"{path} is not valid JSON ({type(err).__name__}: {err})") from None
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number a checkpoint may hold")
+
+
+def read_safetensors(path: Path) -> dict[str, torch.Tensor]:
+    """The tensors of a safetensors file; CheckpointError naming the file when it is missing or damaged."""
+    if not path.is_file():
+        raise CheckpointError(f"missing file {path}")
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError, ValueError, RuntimeError, TypeError) as err:
+        first = str(err).splitlines()[0] if str(err) else ""
+        raise CheckpointError(
+            f"{path} is not a valid safetensors file ({type(err).__name__}: {first})"
+        ) from None
 
 
 def commit_dir(tmp_dir: Path, final: Path) -> None:
@@ -105,6 +149,7 @@ def _fsync_dir(path: Path) -> None:
 
 def staging_dir(final: Path) -> Path:
     final.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(final)
     return Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.", suffix=".tmp"))
 
 
@@ -148,19 +193,77 @@ def save_checkpoint(
     return final
 
 
+# Fields of config.json that loading acts on, with the JSON types they must have.
+_CONFIG_FIELDS: dict[str, tuple[type, ...]] = {
+    "model": (dict,),
+    "train": (dict,),
+    "data": (dict,),
+    "weights_sha256": (str,),
+    "preset": (str, type(None)),
+}
+_SECTION_FIELDS: dict[tuple[str, str], tuple[type, ...]] = {
+    ("train", "num_steps"): (int,),
+    ("train", "schedule"): (str,),
+    ("train", "resize"): (str,),
+    ("data", "resize"): (str,),
+    ("data", "fps"): (int, float),
+    ("data", "cameras"): (list,),
+    ("data", "tactile_sensors"): (list,),
+}
+
+
+def _check_types(cfg: Mapping[str, Any], where: Path) -> None:
+    problems = [
+        f"{key!r} must be {' or '.join(t.__name__ for t in types)}, got {type(cfg[key]).__name__}"
+        for key, types in _CONFIG_FIELDS.items()
+        if key in cfg and (not isinstance(cfg[key], types) or isinstance(cfg[key], bool))
+    ]
+    for (section, key), types in _SECTION_FIELDS.items():
+        value = cfg.get(section, {}).get(key) if isinstance(cfg.get(section), dict) else None
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, types):
+            problems.append(
+                f"'{section}.{key}' must be {' or '.join(t.__name__ for t in types)}, got {value!r}"
+            )
+        elif isinstance(value, list) and not all(isinstance(v, str) for v in value):
+            problems.append(f"'{section}.{key}' must be a list of names, got {value!r}")
+    if "model" not in cfg:
+        problems.append("no 'model' section")
+    if problems:
+        raise CheckpointError(f"{where} is not a valid deco config: " + "; ".join(problems))
+
+
 def read_checkpoint_config(path: str | Path) -> dict[str, Any]:
     path = Path(path)
-    cfg = read_json(path / "config.json")
+    cfg = read_json(path / "config.json", finite=True)
     if cfg.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is not a deco checkpoint (config.json format={cfg.get('format')!r})")
+    _check_types(cfg, path / "config.json")
     return cfg
+
+
+def build_model(model_cfg: Mapping[str, Any], where: Path) -> DECO:
+    """The network a checkpoint's model section describes, with random weights. `pretrained` is dropped:
+    the weights come from the checkpoint, and an untrusted file must not make us fetch or read others."""
+    try:
+        cfg = model_config_from_dict({**model_cfg, "pretrained": None})
+        from deco.baselines.policies import build_network  # DECO, or a baseline (DP, ACT) by cfg.policy
+
+        return build_network(cfg)
+    except (TypeError, ValueError, KeyError, AttributeError, OverflowError, RuntimeError) as err:
+        raise CheckpointError(f"{where}: the model section is not a valid model config ({err})") from None
 
 
 def _check_keys(expected: Mapping[str, torch.Tensor], found: Mapping[str, torch.Tensor], where: str) -> None:
     missing = sorted(set(expected) - set(found))
     unexpected = sorted(set(found) - set(expected))
     shape = sorted(k for k in set(expected) & set(found) if tuple(expected[k].shape) != tuple(found[k].shape))
-    if missing or unexpected or shape:
+    dtype = sorted(k for k in set(expected) & set(found) if expected[k].dtype != found[k].dtype)
+    nonfinite = sorted(
+        k for k in found if found[k].is_floating_point() and not bool(torch.isfinite(found[k]).all())
+    )
+    if missing or unexpected or shape or dtype or nonfinite:
         lines = [f"{where} does not match the model:"]
         if missing:
             lines.append(f"  missing keys ({len(missing)}): {missing}")
@@ -171,7 +274,23 @@ def _check_keys(expected: Mapping[str, torch.Tensor], found: Mapping[str, torch.
                 "  shape mismatches: "
                 + ", ".join(f"{k} {tuple(found[k].shape)} vs {tuple(expected[k].shape)}" for k in shape)
             )
+        if dtype:  # never cast silently: F16 or I64 where F32 belongs is a different (or broken) file
+            lines.append(
+                "  dtype mismatches: "
+                + ", ".join(f"{k} {found[k].dtype} vs {expected[k].dtype}" for k in dtype[:8])
+            )
+        if nonfinite:
+            lines.append(f"  NaN/inf values in ({len(nonfinite)}): {nonfinite[:8]}")
         raise CheckpointError("\n".join(lines))
+
+
+def _verify_hash(state: Mapping[str, torch.Tensor], want: Any, where: Path) -> None:
+    found = state_dict_hash(state)
+    if found != want:
+        raise CheckpointError(
+            f"{where}: weights sha256 {found[:16]}... does not match the {str(want)[:16]!r}... recorded in "
+            "its config (a damaged or altered file)"
+        )
 
 
 def load_model(
@@ -182,16 +301,18 @@ def load_model(
     Returns (model, config.json contents, statistics)."""
     path = Path(path)
     cfg = read_checkpoint_config(path)
-    model = DECO(model_config_from_dict(cfg["model"]))
-    weights = load_file(str(path / "model.safetensors"))
+    model = build_model(cfg["model"], path / "config.json")
+    weights = read_safetensors(path / "model.safetensors")
     _check_keys(model.state_dict(), weights, f"{path / 'model.safetensors'}")
+    if "weights_sha256" in cfg:
+        _verify_hash(weights, cfg["weights_sha256"], path / "model.safetensors")
     model.load_state_dict(weights)
     if not (path / "normalization.json").is_file():
         raise CheckpointError(
             f"{path} has no normalization.json: compute statistics with `deco stats DATASET --out "
             f"{path / 'normalization.json'}`"
         )
-    stats = read_json(path / "normalization.json")
+    stats = read_json(path / "normalization.json", finite=True)
     return model.to(device), cfg, stats
 
 
@@ -232,25 +353,34 @@ def load_with_adapter(
     on a different base (weights hash mismatch) or the shapes disagree."""
     base, adapter = Path(base), Path(adapter)
     base_cfg = read_checkpoint_config(base)
-    acfg = read_json(adapter / "adapter_config.json")
+    acfg = read_json(adapter / "adapter_config.json", finite=True)
     if acfg.get("format") != ADAPTER_FORMAT:
         raise CheckpointError(f"{adapter} is not a deco adapter (format={acfg.get('format')!r})")
-    base_weights = load_file(str(base / "model.safetensors"))
+    bound = acfg.get("base")
+    if not isinstance(bound, dict) or not isinstance(bound.get("weights_sha256"), str):
+        raise CheckpointError(
+            f"{adapter / 'adapter_config.json'}: 'base' must be an object with the base's 'weights_sha256', "
+            f"got {bound!r:.80}"
+        )
+    if not isinstance(acfg.get("model"), dict):
+        raise CheckpointError(f"{adapter / 'adapter_config.json'}: 'model' must be an object")
+    base_weights = read_safetensors(base / "model.safetensors")
     found = state_dict_hash(base_weights)
-    want = acfg["base"]["weights_sha256"]
+    want = bound["weights_sha256"]
     if found != want:
         raise CheckpointError(
             f"adapter {adapter} was trained on a base with weights sha256 {want[:16]}..., but {base} has "
-            f"{found[:16]}... (trained from {acfg['base']['path']!r}); refusing to combine them"
+            f"{found[:16]}... (trained from {str(bound.get('path'))!r}); refusing to combine them"
         )
-    model_cfg: ModelConfig = model_config_from_dict(acfg["model"])
-    model = DECO(model_cfg)
+    model = build_model(acfg["model"], adapter / "adapter_config.json")
     expected = model.state_dict()
     base_part = {k: v for k, v in expected.items() if not is_plugin_parameter(k)}
     _check_keys(base_part, base_weights, f"base {base / 'model.safetensors'}")
-    adapter_weights = load_file(str(adapter / "adapter.safetensors"))
+    adapter_weights = read_safetensors(adapter / "adapter.safetensors")
     _check_keys({k: v for k, v in expected.items() if is_plugin_parameter(k)}, adapter_weights, f"{adapter}")
+    if "adapter_sha256" in acfg:
+        _verify_hash(adapter_weights, acfg["adapter_sha256"], adapter / "adapter.safetensors")
     model.load_state_dict({**base_weights, **adapter_weights})
-    stats = read_json(adapter / "normalization.json")
+    stats = read_json(adapter / "normalization.json", finite=True)
     cfg = dict(base_cfg, model=acfg["model"])
     return model.to(device), cfg, stats

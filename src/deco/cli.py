@@ -20,6 +20,7 @@ _AREAS = (
     "deco.sim.commands",
     "deco.eval.commands",
     "deco.quickstart",
+    "deco.bench.commands",
 )
 
 

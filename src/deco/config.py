@@ -97,6 +97,16 @@ class ModelConfig:
     def uses_tactile(self) -> bool:
         return self.tactile != "none"
 
+    @property
+    def policy(self) -> str:
+        """The policy class a checkpoint of this config loads as (baselines: deco.baselines.config)."""
+        return "deco"
+
+    @property
+    def obs_horizon(self) -> int:
+        """Frames of observation the network sees: DECO sees the current one."""
+        return 1
+
 
 def stride32_size(hw: tuple[int, int]) -> tuple[int, int]:
     def down(n: int) -> int:
@@ -132,6 +142,8 @@ class TrainConfig:
     num_workers: int = 2  # DataLoader workers per process
     augment: bool = True  # colour jitter + blur on images
     resize: Literal["letterbox", "resize"] = "letterbox"  # image fitting
+    token_cache: bool = True  # plug-in stage without augmentation: frozen-trunk image tokens computed once
+    token_cache_dir: str = ""  # where those tokens are kept; "" = $XDG_CACHE_HOME/deco/image_tokens
     seed: int = 0  # global seed; rank r uses seed + r for its data order and noise
     wandb: bool = False  # log to Weights & Biases too (never needed offline)
 
@@ -153,7 +165,7 @@ class Preset:
     name: str
     model: ModelConfig
     train: TrainConfig = field(default_factory=TrainConfig)
-    description: str = ""
+    description: str = ""  # one line for `deco info --list`: what it is and what it is for
     base: str | None = None  # the vision preset a plug-in preset adapts
 
 
@@ -180,10 +192,18 @@ _DEBUG_TRAIN = dict(batch_size=2, warmup_steps=2, val_every=50, save_every=50, n
 PRESETS: dict[str, Preset] = {
     p.name: p
     for p in [
-        Preset("deco", _d50(), _D50_TRAIN, "DECO-50 vision DECO (ResNet-34), 83.05 M"),
+        Preset(
+            "deco", _d50(), _D50_TRAIN, "vision DECO, ResNet-34, DECO-50 shapes (28-D, 2 views, 10 tasks)"
+        ),
         Preset("deco-cs", _d50(tactile="coupled"), _SCRATCH_TRAIN, "DECO.cs: raw taxels joined to the state"),
         Preset("deco-ds", _d50(**_TAXELS), _SCRATCH_TRAIN, "DECO.ds: tactile cross-attention from scratch"),
-        Preset("deco-p", _d50(**_PLUGIN), _PLUGIN_TRAIN, "DECO.p: plug-in tactile adapter", base="deco"),
+        Preset(
+            "deco-p",
+            _d50(**_PLUGIN),
+            _PLUGIN_TRAIN,
+            "DECO.p: frozen deco + plug-in tactile adapter (rank 32)",
+            base="deco",
+        ),
         Preset(
             "deco-ds-permuted",
             _d50(tactile="taxels", pathway="permuted"),
@@ -195,7 +215,7 @@ PRESETS: dict[str, Preset] = {
             "deco-p-r18",
             _d50(backbone="resnet18", **_PLUGIN),
             _PLUGIN_TRAIN,
-            "DECO.p, ResNet-18",
+            "DECO.p on deco-r18: frozen ResNet-18 vision DECO + tactile adapter",
             base="deco-r18",
         ),
         Preset(
@@ -236,33 +256,79 @@ PRESETS: dict[str, Preset] = {
             ),
             description="RoboTwin 2.0 shapes: 3 views, T5 prompt cross-attention, no state",
         ),
-        Preset("sim-small", ModelConfig(**_SMALL), TrainConfig(**_SMALL_TRAIN), "CPU-sized vision DECO"),
+        Preset(
+            "sim-small",
+            ModelConfig(**_SMALL),
+            TrainConfig(**_SMALL_TRAIN),
+            "CPU-sized vision DECO for DECO-Sim (ResNet-18, 96x128)",
+        ),
         Preset(
             "sim-small-p",
             ModelConfig(**_SMALL, **_PLUGIN),
             TrainConfig(stage="plugin", **_SMALL_TRAIN),
-            "CPU-sized DECO.p",
+            "CPU-sized DECO.p: frozen sim-small + tactile adapter",
             base="sim-small",
         ),
-        Preset("debug", ModelConfig(**_DEBUG), TrainConfig(**_DEBUG_TRAIN), "tiny, for tests"),
+        Preset(
+            "sim-small-ds",
+            ModelConfig(**_SMALL, **_TAXELS),
+            TrainConfig(stage="scratch", **_SMALL_TRAIN),
+            "CPU-sized DECO.ds: taxel encoder + tactile cross-attention, trained from scratch",
+        ),
+        Preset(
+            "sim-small-cs",
+            ModelConfig(**_SMALL, tactile="coupled"),
+            TrainConfig(stage="scratch", **_SMALL_TRAIN),
+            "CPU-sized DECO.cs: raw taxels joined to the state (AdaLN), trained from scratch",
+        ),
+        Preset(
+            "debug",
+            ModelConfig(**_DEBUG),
+            TrainConfig(**_DEBUG_TRAIN),
+            "tiny vision DECO (64x64, width 64), for tests",
+        ),
         Preset(
             "debug-p",
             ModelConfig(**_DEBUG, **_PLUGIN),
             TrainConfig(stage="plugin", **_DEBUG_TRAIN),
-            "tiny plug-in",
+            "tiny DECO.p on debug, for tests",
             base="debug",
         ),
         Preset(
-            "debug-cs", ModelConfig(**_DEBUG, tactile="coupled"), TrainConfig(stage="scratch", **_DEBUG_TRAIN)
+            "debug-cs",
+            ModelConfig(**_DEBUG, tactile="coupled"),
+            TrainConfig(stage="scratch", **_DEBUG_TRAIN),
+            "tiny DECO.cs (taxels joined to the state), for tests",
         ),
-        Preset("debug-ds", ModelConfig(**_DEBUG, **_TAXELS), TrainConfig(stage="scratch", **_DEBUG_TRAIN)),
+        Preset(
+            "debug-ds",
+            ModelConfig(**_DEBUG, **_TAXELS),
+            TrainConfig(stage="scratch", **_DEBUG_TRAIN),
+            "tiny DECO.ds (tactile cross-attention from scratch), for tests",
+        ),
+        Preset(
+            "debug-ds",
+            ModelConfig(**_DEBUG, **_TAXELS),
+            TrainConfig(stage="scratch", **_DEBUG_TRAIN),
+            "tiny DECO.ds, for tests",
+        ),
+        Preset(
+            "debug-cs",
+            ModelConfig(**_DEBUG, tactile="coupled"),
+            TrainConfig(stage="scratch", **_DEBUG_TRAIN),
+            "tiny DECO.cs, for tests",
+        ),
         Preset(
             "debug-permuted",
             ModelConfig(**_DEBUG, tactile="taxels", pathway="permuted"),
             TrainConfig(stage="scratch", **_DEBUG_TRAIN),
+            "tiny permuted-pathway ablation, for tests",
         ),
     ]
 }
+from deco.baselines.config import baseline_presets as _baseline_presets  # noqa: E402 (reads the names above)
+
+PRESETS.update((p.name, p) for p in _baseline_presets())  # DP, DP.t, ACT
 
 
 def get_preset(name: str) -> Preset:
@@ -289,6 +355,10 @@ def _from_dict(cls: type, data: dict[str, Any]) -> Any:
 
 
 def model_config_from_dict(data: dict[str, Any]) -> ModelConfig:
+    if data.get("policy", "deco") != "deco":  # a baseline's config (DP, ACT)
+        from deco.baselines.config import baseline_config_from_dict
+
+        return baseline_config_from_dict(data)
     return _from_dict(ModelConfig, data)
 
 

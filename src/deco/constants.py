@@ -14,6 +14,7 @@ OBS_IMAGES = "observation.images"  # prefix: observation.images.<camera>, uint8 
 OBS_STATE = "observation.state"  # float32 [S]
 OBS_TACTILE = "observation.tactile"  # prefix: observation.tactile.<sensor>, float32 [N_taxels]
 TASK_INDEX = "task_index"  # int64 []
+OBS_IMAGE_TOKENS = "observation.image_tokens"  # float32 [L_img, D]: a frozen trunk's cached image tokens
 ACTION = "action"  # float32 [T, A]
 ACTION_IS_PAD = "action_is_pad"  # bool [T]: True where the chunk ran past the episode's end
 

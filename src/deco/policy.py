@@ -18,6 +18,7 @@ from deco.constants import (
     ACTION,
     ACTION_IS_PAD,
     CAMERAS,
+    OBS_IMAGE_TOKENS,
     OBS_STATE,
     TACTILE_SENSORS,
     TASK_INDEX,
@@ -37,6 +38,7 @@ from deco.flow import (
 from deco.model.deco import DECO, Context
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
+MAX_NUM_STEPS = 100  # Euler steps per chunk; the reference uses 5
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
@@ -60,6 +62,9 @@ class DecoPolicy(nn.Module):
             raise ValueError(f"model has {cfg.tactile_sensors} tactile sensors, got {list(tactile_sensors)}")
         if schedule not in ("shifted", "uniform"):
             raise ValueError(f"unknown schedule {schedule!r}; choose 'shifted' or 'uniform'")
+        if type(num_steps) is not int or not 1 <= num_steps <= MAX_NUM_STEPS:  # bool is not a count
+            # a checkpoint's train.num_steps sets the cost of every request: bound it
+            raise ValueError(f"num_steps must be an integer in [1, {MAX_NUM_STEPS}], got {num_steps!r}")
         self.model = model
         self.cameras = tuple(cameras)
         self.tactile_sensors = tuple(tactile_sensors) if cfg.uses_tactile else ()
@@ -100,9 +105,11 @@ class DecoPolicy(nn.Module):
     def model_inputs(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor | None]:
         cfg = self.cfg
         dev = self.device
-        inputs: dict[str, Tensor | None] = {
-            "images": self._images(batch, [image_key(c) for c in self.cameras], cfg.image_size)
-        }
+        inputs: dict[str, Tensor | None] = {}
+        if OBS_IMAGE_TOKENS in batch:  # a frozen trunk's cached tokens (deco.train.token_cache)
+            inputs["image_tokens"] = batch[OBS_IMAGE_TOKENS].to(dev).float()
+        else:
+            inputs["images"] = self._images(batch, [image_key(c) for c in self.cameras], cfg.image_size)
         if cfg.state_dim:
             inputs["state"] = self.normalizer.normalize_state(batch[OBS_STATE].to(dev).float())
         if cfg.num_tasks:
@@ -120,6 +127,12 @@ class DecoPolicy(nn.Module):
                 batch, [tactile_key(s) for s in self.tactile_sensors], cfg.tactile_image_size
             )
         return inputs
+
+    @torch.no_grad()
+    def image_tokens(self, batch: Mapping[str, Tensor]) -> Tensor:
+        """The image tokenizer's output [B, L_img, D] for a batch's uint8 camera images."""
+        images = self._images(batch, [image_key(c) for c in self.cameras], self.cfg.image_size)
+        return self.model.img_tokens(images)[0]
 
     # ---- training -----------------------------------------------------------------------------------
     def compute_loss(
@@ -198,13 +211,3 @@ class DecoPolicy(nn.Module):
         )
         policy.checkpoint_config = cfg
         return policy.to(device).eval()
-
-
-def __getattr__(name: str) -> Any:
-    # The runtime (action queue, raw-observation checks) lives in deco.runtime; `deco.policy.Policy`
-    # is its public name.
-    if name == "Policy":
-        from deco.runtime import Policy
-
-        return Policy
-    raise AttributeError(f"module 'deco.policy' has no attribute {name!r}")

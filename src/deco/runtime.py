@@ -1,4 +1,4 @@
-"""Policy: a checkpoint turned into actions, one raw robot observation at a time.
+"""PolicyRuntime: a checkpoint turned into actions, one raw robot observation at a time.
 
 A raw observation is a dict of numpy values keyed as in deco.constants:
 
@@ -7,14 +7,20 @@ A raw observation is a dict of numpy values keyed as in deco.constants:
     observation.tactile.<s>      float/int [K] raw taxels (or uint8 [h, w, 3] for image tactile)
     task_index                   int
 
-It is checked against the checkpoint's features (names, shapes, dtypes, finite values), prepared exactly
-as training prepared it (deco.data.transforms fits the images; DecoPolicy normalises), and sampled into
-a de-normalised chunk [T, A]. `select_action` adds the action queue a 30 Hz control loop wants:
+It is checked against the checkpoint's features (names, shapes, dtypes, values finite as float32 and not
+far outside the training range), prepared exactly as training prepared it (deco.data.transforms fits the
+images; the network normalises), and sampled into a de-normalised chunk [T, A]; a chunk that is not finite
+raises NonFiniteActionError instead of reaching a robot. `select_action` adds the action queue a 30 Hz
+control loop wants:
 
     replanning   a new chunk every `n_action_steps` executed actions
     stride       execute every `action_stride`-th action of a chunk (chunk[::stride])
     ensembling   ACT-style: a new chunk every step; each step's action is the weighted mean of every
                  chunk that covers it, weight exp(-coeff * i), i = 0 for the oldest chunk
+
+The network needs only `cfg` (chunk_size, action_dim and the input fields), `normalizer.stats`,
+`cameras`, `tactile_sensors`, `checkpoint_config` and `predict_action_chunk(batch, noise=[B, T, A])`;
+`predict_batch` samples several prepared observations in one forward (the server batches clients so).
 """
 
 from __future__ import annotations
@@ -29,11 +35,17 @@ from typing import Any
 import numpy as np
 import torch
 
+from deco.baselines.policies import load_policy
 from deco.constants import FPS, OBS_STATE, PAD_LAYOUTS, TASK_INDEX, image_key, tactile_key
 from deco.data.transforms import prepare_image
 from deco.policy import DecoPolicy
 
 _FLOAT_KINDS = "fiu"  # numeric dtypes accepted (and cast to float32) for state and taxels
+RANGE_TOLERANCE = 100.0  # a state value more than this many dataset spans outside the range is refused
+
+
+class NonFiniteActionError(RuntimeError):
+    """The network produced NaN or inf actions: they must never reach a robot."""
 
 
 class ObservationError(ValueError):
@@ -82,9 +94,14 @@ class Feature:
             return f"{self.key}: expected shape [{self.size}], got {list(arr.shape)}"
         if arr.dtype.kind not in _FLOAT_KINDS:
             return f"{self.key}: expected a numeric dtype (float32), got {arr.dtype}"
-        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-            bad = np.flatnonzero(~np.isfinite(arr))
-            return f"{self.key}: expected finite values, got NaN/inf at indices {bad[:8].tolist()}"
+        with np.errstate(over="ignore", invalid="ignore"):
+            finite = np.isfinite(arr.astype(np.float32))  # checked as the network will see it
+        if not finite.all():
+            bad = np.flatnonzero(~finite)
+            return (
+                f"{self.key}: expected finite values within float32 range, got NaN/inf at indices "
+                f"{bad[:8].tolist()} (values {arr[bad[:4]].tolist()})"
+            )
         return None
 
 
@@ -151,10 +168,34 @@ class TemporalEnsembler:
         return mean[0].astype(np.float32)
 
 
-class Policy:
+def state_bounds(
+    stats: Mapping[str, Any], dim: int, tolerance: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(low, high) beyond which a state value is far outside the dataset: `tolerance` spans of the
+    dataset's [min, max] (or mean +- 3 std) on either side; a constant dimension spans its magnitude."""
+    st = stats.get(OBS_STATE)
+    if not dim or not isinstance(st, Mapping):
+        return None
+    try:
+        if "min" in st and "max" in st:
+            lo, hi = np.asarray(st["min"], np.float64), np.asarray(st["max"], np.float64)
+        elif "mean" in st and "std" in st:
+            mean, std = np.asarray(st["mean"], np.float64), np.asarray(st["std"], np.float64)
+            lo, hi = mean - 3 * std, mean + 3 * std
+        else:
+            return None
+    except (TypeError, ValueError):
+        return None
+    if lo.shape != (dim,) or hi.shape != (dim,):
+        return None
+    span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, 1e-3)])
+    return lo - tolerance * span, hi + tolerance * span
+
+
+class PolicyRuntime:
     """A DecoPolicy network plus raw-observation checks, image fitting, seeding and the action queue.
 
-    Several Policies may share one network (`session()`): each keeps its own queue and random stream,
+    Several runtimes may share one network (`session()`): each keeps its own queue and random stream,
     which is how the server gives every client its own action state.
     """
 
@@ -168,6 +209,7 @@ class Policy:
         seed: int | None = None,
         resize: str | None = None,
         adapter_sha256: str | None = None,
+        range_tolerance: float | None = RANGE_TOLERANCE,
     ) -> None:
         cfg = net.cfg
         if cfg.prompt_dim:
@@ -184,6 +226,8 @@ class Policy:
         if action_stride < 1:
             raise ValueError(f"action_stride must be >= 1, got {action_stride}")
         plan_len = len(range(0, cfg.chunk_size, action_stride))  # actions of one chunk at this stride
+        if temporal_ensemble_coeff is None and n_action_steps is None:
+            temporal_ensemble_coeff = getattr(net, "temporal_ensemble_coeff", None)  # the policy's default (ACT)
         if temporal_ensemble_coeff is not None:
             if n_action_steps not in (None, 1):
                 raise ValueError(
@@ -205,8 +249,16 @@ class Policy:
         self.seed = seed
         self.adapter_sha256 = adapter_sha256
         self.features = observation_features(net, resize)
+        self.range_tolerance = range_tolerance
+        self._bounds = (
+            state_bounds(net.normalizer.stats, cfg.state_dim, range_tolerance)
+            if range_tolerance is not None
+            else None
+        )
         self._generator = torch.Generator().manual_seed(seed) if seed is not None else None
         self._queue: deque[np.ndarray] = deque()
+        self.obs_horizon = cfg.obs_horizon  # frames the network sees: the runtime keeps the last ones
+        self._history: deque[dict[str, torch.Tensor]] = deque(maxlen=self.obs_horizon)
         self._ensembler = (
             TemporalEnsembler(temporal_ensemble_coeff, plan_len)
             if temporal_ensemble_coeff is not None
@@ -224,13 +276,14 @@ class Policy:
         action_stride: int = 1,
         temporal_ensemble_coeff: float | None = None,
         seed: int | None = None,
-    ) -> Policy:
+        range_tolerance: float | None = RANGE_TOLERANCE,
+    ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
         n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50."""
         from deco.checkpoint import read_json
 
-        net = DecoPolicy.from_checkpoint(path, adapter=adapter, device=device)
+        net = load_policy(path, adapter=adapter, device=device)  # DECO, DP or ACT
         adapter_sha = (
             read_json(Path(adapter) / "adapter_config.json").get("adapter_sha256") if adapter else None
         )
@@ -241,14 +294,16 @@ class Policy:
             temporal_ensemble_coeff=temporal_ensemble_coeff,
             seed=seed,
             adapter_sha256=adapter_sha,
+            range_tolerance=range_tolerance,
         )
 
-    def session(self) -> Policy:
-        """A Policy sharing this one's network and settings, with a fresh queue and its own random stream
+    def session(self) -> PolicyRuntime:
+        """A runtime sharing this one's network and settings, with a fresh queue and its own random stream
         (seeded like this one was)."""
         other = copy.copy(self)
         other._generator = torch.Generator().manual_seed(self.seed) if self.seed is not None else None
         other._queue = deque()
+        other._history = deque(maxlen=self.obs_horizon)
         other._ensembler = copy.deepcopy(self._ensembler)
         other.reset()
         return other
@@ -269,6 +324,9 @@ class Policy:
         problems += [
             p for key, f in self.features.items() if key in obs and (p := f.check(obs[key])) is not None
         ]
+        if not problems and self._bounds is not None and OBS_STATE in obs:
+            state = np.asarray(obs[OBS_STATE], np.float64)
+            problems += _out_of_range(state, *self._bounds, self.range_tolerance)
         if problems:
             raise ObservationError(problems)
 
@@ -288,6 +346,27 @@ class Policy:
                 batch[key] = torch.tensor([int(np.asarray(value).reshape(()))], dtype=torch.int64)  # [1]
         return batch
 
+    def observe(self, obs: Mapping[str, Any], prepare: bool = True) -> dict[str, torch.Tensor] | None:
+        """One executed step's observation: checked, and the batch to sample from when `prepare`.
+
+        For a network that sees the last To > 1 frames (Diffusion Policy), every observation is also
+        appended to this session's history, and the batch is the history stacked on dim 1 as training
+        stacked it ([1, To, ...]; an episode's first frame repeats until there are To; the task index stays
+        [1]). Call it for every step of an episode (select_action does), after `reset`."""
+        if self.obs_horizon == 1:
+            if prepare:
+                return self.to_batch(obs)
+            self.check_observation(obs)
+            return None
+        batch = self.to_batch(obs)
+        self._history.append(batch)
+        if not prepare:
+            return None
+        frames = [self._history[0]] * (self.obs_horizon - len(self._history)) + list(self._history)
+        return {
+            k: v if k == TASK_INDEX else torch.stack([f[k] for f in frames], dim=1) for k, v in batch.items()
+        }
+
     # ---- actions ------------------------------------------------------------------------------------
     def predict_action_chunk(
         self,
@@ -298,15 +377,28 @@ class Policy:
     ) -> np.ndarray:
         """De-normalised action chunk (T, A) float32 for one raw observation. The starting noise is
         `noise` (T, A) when given, else drawn from `generator`, else from this policy's seeded stream,
-        else from torch's global RNG."""
-        batch = self.to_batch(obs)
+        else from torch's global RNG. NonFiniteActionError when the chunk has NaN or inf."""
+        batch = self.observe(obs)
+        if noise is None:
+            noise = self.draw_noise(generator)
+        return check_actions(self.predict_batch([batch], noise[None])[0])
+
+    def draw_noise(self, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The starting noise (T, A) of this runtime's next chunk: from `generator`, else its seeded
+        stream, else torch's global RNG (drawn as the network itself would draw it)."""
+        cfg = self.net.cfg
+        g = generator if generator is not None else self._generator
+        return torch.randn((cfg.chunk_size, cfg.action_dim), generator=g, dtype=torch.float32)
+
+    def predict_batch(self, batches: list[dict[str, torch.Tensor]], noise: torch.Tensor) -> np.ndarray:
+        """De-normalised chunks [B, T, A] float32 of B prepared observations (`to_batch`) and their
+        starting noise [B, T, A], in one forward. Not checked for finiteness (see check_actions)."""
+        batch = (
+            batches[0] if len(batches) == 1 else {k: torch.cat([b[k] for b in batches]) for k in batches[0]}
+        )
         with torch.inference_mode():
-            chunk = self.net.predict_action_chunk(
-                batch,
-                generator=generator if generator is not None else self._generator,
-                noise=None if noise is None else noise[None],
-            )  # [1, T, A]
-        return chunk[0].float().cpu().numpy()
+            chunk = self.net.predict_action_chunk(batch, noise=noise)  # [B, T, A]
+        return chunk.float().cpu().numpy()
 
     def plan(self, chunk: np.ndarray) -> np.ndarray:
         """The actions of a chunk that are executed, in order: chunk[::action_stride]."""
@@ -315,16 +407,29 @@ class Policy:
     def select_action(self, obs: Mapping[str, Any]) -> np.ndarray:
         """The action (A,) to execute now. Samples a chunk when the queue is empty (or every step when
         temporal ensembling is on); otherwise the observation is not used (nor checked)."""
-        if self._ensembler is not None:
-            return self._ensembler.update(self.plan(self.predict_action_chunk(obs)))
-        if not self._queue:
-            self._queue.extend(self.plan(self.predict_action_chunk(obs))[: self.n_action_steps])
+        if not self.needs_chunk() and self.obs_horizon > 1:
+            self.observe(obs, prepare=False)  # the observation history sees every executed step
+        return self.take_action(self.predict_action_chunk(obs) if self.needs_chunk() else None)
+
+    def needs_chunk(self) -> bool:
+        """Whether the next `select_action` samples a chunk (queue empty, or ensembling)."""
+        return self._ensembler is not None or not self._queue
+
+    def take_action(self, chunk: np.ndarray | None) -> np.ndarray:
+        """One step of the queue: `chunk` (T, A) is the freshly sampled chunk when `needs_chunk()`."""
+        if self.needs_chunk():
+            if chunk is None:
+                raise ValueError("the action queue is empty: pass the chunk sampled for this step")
+            if self._ensembler is not None:
+                return self._ensembler.update(self.plan(chunk))
+            self._queue.extend(self.plan(chunk)[: self.n_action_steps])
         return self._queue.popleft()
 
     def reset(self) -> None:
         """Start a new episode: empty the queue and ensemble, and rewind the seeded random stream so that a
         seeded episode is reproducible."""
         self._queue.clear()
+        self._history.clear()
         if self._ensembler is not None:
             self._ensembler.reset()
         if self._generator is not None:
@@ -337,7 +442,8 @@ class Policy:
         cfg, ckpt = self.net.cfg, self.net.checkpoint_config
         data = ckpt.get("data", {})
         return {
-            "policy": "deco",
+            "policy": cfg.policy,
+            "obs_horizon": self.obs_horizon,
             "preset": ckpt.get("preset"),
             "checkpoint_sha256": ckpt.get("weights_sha256"),
             "adapter_sha256": self.adapter_sha256,
@@ -358,6 +464,28 @@ class Policy:
             "action_stride": self.action_stride,
             "temporal_ensemble_coeff": self.temporal_ensemble_coeff,
         }
+
+
+def check_actions(chunk: np.ndarray) -> np.ndarray:
+    """`chunk` itself when every value is finite, else NonFiniteActionError."""
+    finite = np.isfinite(chunk)
+    if not finite.all():
+        raise NonFiniteActionError(
+            f"the policy produced {int((~finite).sum())} NaN/inf action values of {chunk.size}; refusing to "
+            "send them (check the observation against the training data, and the checkpoint's weights)"
+        )
+    return chunk
+
+
+def _out_of_range(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, tolerance: float | None) -> list[str]:
+    bad = np.flatnonzero((x < lo) | (x > hi))
+    if not len(bad):
+        return []
+    return [
+        f"{OBS_STATE}: values far outside the training range at indices {bad[:8].tolist()}: got "
+        f"{x[bad[:4]].tolist()}, accepted [{lo[bad[0]]:.4g}, {hi[bad[0]]:.4g}] at index {bad[0]} "
+        f"({tolerance:g} dataset spans beyond its range; check units and joint order)"
+    ]
 
 
 def _describe(f: Feature) -> str:

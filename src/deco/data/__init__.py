@@ -14,7 +14,7 @@ _EXPORTS = {
     "DatasetError": "deco.data.errors",
     "SkippedEpisode": "deco.data.errors",
     "EpisodeSource": "deco.data.source",
-    "open_dataset": "deco.data.source",
+    "open_dataset": "deco.data.layouts",
     "split_episodes": "deco.data.chunks",
     "ChunkDataset": "deco.data.chunks",
     "compute_stats": "deco.data.stats",

@@ -9,10 +9,15 @@ Sample i of a `ChunkDataset` is frame f of episode e (in the order of `episodes`
     action                     float32 [T,A]   frames f .. f+T-1, past the end padded with the last action
     action_is_pad              bool [T]        True on the padded steps
     episode_index, frame_index int64 []
+
+With `obs_horizon` To > 1 (Diffusion Policy's observation horizon), images, state and taxels are the To
+frames f-To+1 .. f stacked on a new dim 1 ([To,3,H,W], [To,S], [To,K]); before the episode's start the
+first frame repeats. Augmentation draws one set of parameters for all of them.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -68,9 +73,13 @@ class ChunkDataset(torch.utils.data.Dataset):
         augment: bool = False,
         seed: int = 0,
         tactile_in_memory: bool | None = None,
+        obs_horizon: int = 1,
     ) -> None:
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+        if obs_horizon < 1:
+            raise ValueError(f"obs_horizon must be >= 1, got {obs_horizon}")
+        self.obs_horizon = obs_horizon
         if resize not in ("letterbox", "resize"):
             raise ValueError(f"unknown resize mode {resize!r}; choose 'letterbox' or 'resize'")
         bad = [e for e in episodes if not 0 <= e < source.num_episodes]
@@ -127,41 +136,92 @@ class ChunkDataset(torch.utils.data.Dataset):
         return pos, int(index - self._starts[pos])
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        bad = self.__dict__.get("_bad_positions")
+        if bad and self.locate(int(index))[0] in bad:
+            return self._instead_of_bad(int(index), None)
+        try:
+            return self.sample(index)
+        except DatasetError as err:
+            if not self.source.skip_bad:
+                raise
+            return self._instead_of_bad(int(index), err)
+
+    def _instead_of_bad(self, index: int, err: DatasetError | None) -> dict[str, torch.Tensor]:
+        """With skip_bad, a sample whose files fail to read (a corrupt image, found only when decoded) is
+        replaced by the first frame of the next good episode, and its episode is reported (once per
+        process, on stderr and in `skipped`) and never sampled again in this process."""
+        bad = self.__dict__.setdefault("_bad_positions", set())
+        pos = self.locate(index)[0]
+        while True:
+            if pos not in bad and err is not None:
+                bad.add(pos)
+                name = self.source.episode_names[self.episodes[pos]]
+                self.skipped.append(SkippedEpisode(name, str(err)))
+                print(f"warning: skipping episode {name}: {err}", file=sys.stderr)
+            good = [
+                p for p in range(pos + 1, pos + 1 + len(self.episodes)) if p % len(self.episodes) not in bad
+            ]
+            if not good:
+                raise DatasetError(f"every episode failed to read ({len(bad)} skipped); last: {err}") from err
+            pos = good[0] % len(self.episodes)
+            try:
+                return self.sample(int(self._starts[pos]))
+            except DatasetError as again:
+                err = again
+
+    def sample(self, index: int, images: bool = True) -> dict[str, torch.Tensor]:
+        """Sample `index`; without `images` no image is read or decoded (for cached image tokens)."""
         pos, frame = self.locate(int(index))
         ep = self.episodes[pos]
         src = self.source
-        views = src.read_images(ep, frame, fit=self.image_size, fit_mode=self.resize)
-        images = torch.stack(
-            [
-                torch.from_numpy(
-                    np.require(prepare_image(views[c], self.image_size, self.resize), requirements="W")
-                ).permute(2, 0, 1)
-                for c in src.cameras
-            ]
-        )  # [V,3,H,W] uint8
-        if self.augment:
-            gen = torch.Generator().manual_seed(self._sample_seed(int(index)))
-            images = augment_views(images, gen)
+        frames = [max(frame - i, 0) for i in reversed(range(self.obs_horizon))]  # To frames, oldest first
+        sample: dict[str, torch.Tensor] = {}
+        if images:
+            views = torch.stack([self._views(ep, f) for f in frames], dim=1)  # [V,To,3,H,W] uint8
+            if self.augment:
+                gen = torch.Generator().manual_seed(self._sample_seed(int(index)))
+                views = augment_views(views.flatten(0, 1), gen).unflatten(0, views.shape[:2])
+            if self.obs_horizon == 1:
+                views = views[:, 0]  # [V,3,H,W]
+            sample.update({image_key(c): views[v].contiguous() for v, c in enumerate(src.cameras)})
         action = self._action[pos]
         n = len(action)
         steps = np.arange(frame, frame + self.chunk_size)
         is_pad = steps >= n
-        sample: dict[str, torch.Tensor] = {
-            image_key(c): images[v].contiguous() for v, c in enumerate(src.cameras)
-        }
-        sample[OBS_STATE] = torch.from_numpy(self._state[pos][frame].copy())
-        if self.tactile_in_memory:
-            for s, t in self._tactile[pos].items():
-                sample[tactile_key(s)] = torch.from_numpy(t[frame].astype(np.float32))
-        else:
-            for s, t in src.read_tactile(ep, frame).items():
-                sample[tactile_key(s)] = torch.from_numpy(np.array(t, dtype=np.float32))
+        sample[OBS_STATE] = self._stack([torch.from_numpy(self._state[pos][f].copy()) for f in frames])
+        per_frame = [self._taxels(pos, ep, f) for f in frames]
+        sample.update({k: self._stack([t[k] for t in per_frame]) for k in per_frame[0]})
         sample[TASK_INDEX] = torch.tensor(int(self._task[pos][frame]), dtype=torch.int64)
         sample[ACTION] = torch.from_numpy(action[np.minimum(steps, n - 1)])
         sample[ACTION_IS_PAD] = torch.from_numpy(is_pad)
         sample["episode_index"] = torch.tensor(ep, dtype=torch.int64)
         sample["frame_index"] = torch.tensor(frame, dtype=torch.int64)
         return sample
+
+    def _stack(self, per_frame: list[torch.Tensor]) -> torch.Tensor:
+        return per_frame[0] if self.obs_horizon == 1 else torch.stack(per_frame)  # [(To,) ...]
+
+    def _views(self, ep: int, frame: int) -> torch.Tensor:
+        views = self.source.read_images(ep, frame, fit=self.image_size, fit_mode=self.resize)
+        return torch.stack(
+            [
+                torch.from_numpy(
+                    np.require(prepare_image(views[c], self.image_size, self.resize), requirements="W")
+                ).permute(2, 0, 1)
+                for c in self.source.cameras
+            ]
+        )  # [V,3,H,W] uint8
+
+    def _taxels(self, pos: int, ep: int, frame: int) -> dict[str, torch.Tensor]:
+        if self.tactile_in_memory:
+            return {
+                tactile_key(s): torch.from_numpy(t[frame].astype(np.float32))
+                for s, t in self._tactile[pos].items()
+            }
+        return {
+            tactile_key(s): torch.from_numpy(np.array(t, dtype=np.float32))
+            for s, t in self.source.read_tactile(ep, frame).items()
+        }
 
     def _sample_seed(self, index: int) -> int:
         return int(

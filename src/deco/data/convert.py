@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from deco.constants import ACTION, OBS_STATE, TASK_INDEX, tactile_key
 from deco.data.errors import DatasetError, SkippedEpisode
-from deco.data.lerobot import LeRobotWriter
-from deco.data.source import EpisodeSource, open_dataset
+from deco.data.layouts import open_dataset
+from deco.data.lerobot_writer import LeRobotWriter
+from deco.data.source import EpisodeSource
 
 
 def convert_to_lerobot(
@@ -36,12 +38,16 @@ def convert_to_lerobot(
         dst,
         fps=source.fps,
         cameras=source.cameras,
-        state_names=_names(source.state_dim),
-        action_names=_names(source.action_dim),
+        state_names=_names(source.state_names, source.state_dim),
+        action_names=_names(source.action_names, source.action_dim),
+        state_dim=source.state_dim,
+        action_dim=source.action_dim,
         tactile=source.taxels,
+        extra_features=source.extra_features,
         tasks=source.task_names,
         video=video,
         codec=codec,
+        robot_type=source.robot_type,
         overwrite=overwrite,
     ) as writer:
         for ep in range(source.num_episodes):
@@ -61,6 +67,7 @@ def convert_to_lerobot(
                 action=arrays[ACTION],
                 tactile={s: arrays[tactile_key(s)] for s in source.tactile_sensors},
                 task=int(arrays[TASK_INDEX][0]),
+                extras=source.episode_extras(ep),
             )
             if progress is not None:
                 progress(ep + 1, source.num_episodes)
@@ -72,7 +79,6 @@ def _frames(source: EpisodeSource, ep: int) -> Iterator[dict[str, np.ndarray]]:
         yield source.read_images(ep, f)
 
 
-def _names(dim: int) -> list[str]:
-    from deco.constants import JOINT_NAMES
-
-    return list(JOINT_NAMES) if dim == len(JOINT_NAMES) else [f"dim_{i}" for i in range(dim)]
+def _names(names: Any, dim: int) -> Any:
+    """The source's own names (LeRobot's `names`, DECO-50's joints), else dim_0 .. dim_{dim-1}."""
+    return names if names is not None else [f"dim_{i}" for i in range(dim)]

@@ -18,9 +18,9 @@ Tactile features are float32 arrays `observation.tactile.<sensor>`, like state a
 
 from __future__ import annotations
 
-import io
 import json
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,15 +29,14 @@ import numpy as np
 
 from deco.constants import (
     ACTION,
-    OBS_IMAGES,
     OBS_STATE,
-    OBS_TACTILE,
     TASK_INDEX,
-    image_key,
     tactile_key,
 )
 from deco.data.errors import DatasetError, SkippedEpisode
+from deco.data.images import decode_image
 from deco.data.lerobot_format import DATA_PATH, INFO_PATH, TASKS_PATH, VIDEO_PATH
+from deco.data.lerobot_keys import map_features, parse_key_map
 from deco.data.source import EpisodeSource, check_finite
 
 # ---- shared helpers -----------------------------------------------------------------------------
@@ -102,7 +101,15 @@ class LeRobotSource(EpisodeSource):
     per-process decoders that stay open between reads.
     """
 
-    def __init__(self, root: str | Path, *, skip_bad: bool = False, max_open_videos: int = 16) -> None:
+    def __init__(
+        self,
+        root: str | Path,
+        *,
+        skip_bad: bool = False,
+        max_open_videos: int = 16,
+        camera_keys: str | Sequence[str] | Mapping[str, str] | None = None,
+        tactile_keys: str | Sequence[str] | Mapping[str, str] | None = None,
+    ) -> None:
         self.root = Path(root)
         self.skip_bad = skip_bad
         self.skipped: list[SkippedEpisode] = []
@@ -111,30 +118,34 @@ class LeRobotSource(EpisodeSource):
         try:
             self.info = json.loads(info_path.read_text())
             features = self.info["features"]
-            self.fps = float(self.info["fps"])
-        except (OSError, ValueError, KeyError) as e:
+            fps = float(self.info["fps"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
             raise DatasetError(f"cannot read LeRobot metadata: {e}", path=info_path) from e
+        self.fps = int(fps) if fps.is_integer() else fps  # LeRobot writes an int; keep it one
         self.version = str(self.info.get("codebase_version", ""))
+        self.robot_type = self.info.get("robot_type")
         self.features = features
         for key in (OBS_STATE, ACTION):
             if key not in features:
                 raise DatasetError(f"no feature {key!r}; features: {sorted(features)}", path=info_path)
         self.state_dim = int(np.prod(features[OBS_STATE]["shape"]))
         self.action_dim = int(np.prod(features[ACTION]["shape"]))
-        prefix = OBS_IMAGES + "."
-        self._image_dtype = {
-            k[len(prefix) :]: ft["dtype"]
-            for k, ft in features.items()
-            if k.startswith(prefix) and ft["dtype"] in ("video", "image")
-        }
-        self.cameras = tuple(self._image_dtype)
-        tprefix = OBS_TACTILE + "."
-        self.taxels = {
-            k[len(tprefix) :]: int(np.prod(ft["shape"]))
-            for k, ft in features.items()
-            if k.startswith(tprefix)
-        }
+        self.state_names = features[OBS_STATE].get("names")
+        self.action_names = features[ACTION].get("names")
+        fmap = map_features(
+            features,
+            camera_keys=parse_key_map(camera_keys),
+            tactile_keys=parse_key_map(tactile_keys),
+            where=str(info_path),
+        )
+        self._camera_key = fmap.cameras
+        self._image_dtype = {cam: features[key]["dtype"] for cam, key in fmap.cameras.items()}
+        self.cameras = tuple(fmap.cameras)
+        self._tactile_key = fmap.tactile
+        self.taxels = {s: int(np.prod(features[k]["shape"])) for s, k in fmap.tactile.items()}
         self.tactile_sensors = tuple(self.taxels)
+        self.extra_features = fmap.extras
+        self.unused_features = fmap.unused
         if self.version.startswith("v3"):
             episodes, tasks = self._read_v3_meta()
         elif self.version.startswith("v2"):
@@ -150,6 +161,8 @@ class LeRobotSource(EpisodeSource):
         self.episode_names = [e.name for e in self._episodes]
         self.episode_lengths = [e.length for e in self._episodes]
         self.episode_tasks = [e.task for e in self._episodes]
+        if skip_bad:
+            self._screen_episodes()
 
     # -- metadata --
 
@@ -184,7 +197,7 @@ class LeRobotSource(EpisodeSource):
             for cam, dtype in self._image_dtype.items():
                 if dtype != "video":
                     continue
-                key = image_key(cam)
+                key = self._camera_key[cam]
                 try:
                     path = self.root / vtemplate.format(
                         video_key=key,
@@ -228,7 +241,7 @@ class LeRobotSource(EpisodeSource):
             for cam, dtype in self._image_dtype.items():
                 if dtype == "video":
                     path = self.root / vtemplate.format(
-                        episode_chunk=chunk, video_key=image_key(cam), episode_index=idx
+                        episode_chunk=chunk, video_key=self._camera_key[cam], episode_index=idx
                     )
                     ep["videos"][cam] = (path, 0.0, None)
             out.append(ep)
@@ -278,7 +291,7 @@ class LeRobotSource(EpisodeSource):
                     for cam, (vpath, t0, t1) in ep["videos"].items():
                         if t1 is not None and abs((t1 - t0) * self.fps - n) > 1.0:
                             raise DatasetError(
-                                f"stream lengths disagree: video {image_key(cam)} spans {(t1 - t0) * self.fps:.1f} "
+                                f"stream lengths disagree: video {self._camera_key[cam]} spans {(t1 - t0) * self.fps:.1f} "
                                 f"frames ({t0:.3f}s to {t1:.3f}s), the data has {n}",
                                 path=vpath,
                                 episode=name,
@@ -312,8 +325,8 @@ class LeRobotSource(EpisodeSource):
 
         cache = self._proc_cache()
         if cache.get("data_path") != path:
-            columns = [OBS_STATE, ACTION, *(tactile_key(s) for s in self.tactile_sensors), TASK_INDEX]
-            columns += [image_key(c) for c, d in self._image_dtype.items() if d == "image"]
+            columns = [OBS_STATE, ACTION, *self._tactile_key.values(), *self.extra_features, TASK_INDEX]
+            columns += [self._camera_key[c] for c, d in self._image_dtype.items() if d == "image"]
             try:
                 cache["data"] = pq.read_table(path, columns=columns)
             except Exception as e:
@@ -329,9 +342,27 @@ class LeRobotSource(EpisodeSource):
             ACTION: _column_array(table[ACTION], self.action_dim, ACTION, e.data_file, e.name),
         }
         for s in self.tactile_sensors:
-            key = tactile_key(s)
-            out[key] = _column_array(table[key], self.taxels[s], key, e.data_file, e.name)
+            key = self._tactile_key[s]
+            out[tactile_key(s)] = _column_array(table[key], self.taxels[s], key, e.data_file, e.name)
         out[TASK_INDEX] = np.asarray(table[TASK_INDEX], dtype=np.int64)
+        return out
+
+    def episode_extras(self, ep: int) -> dict[str, np.ndarray]:
+        e = self._episodes[ep]
+        table = self._data_table(e.data_file).take(e.rows)
+        out = {}
+        for key in self.extra_features:
+            col = table[key].combine_chunks()
+            try:
+                if hasattr(col, "flatten"):  # list features: [N, k] in their own dtype
+                    values = col.flatten().to_numpy(zero_copy_only=False)
+                    out[key] = values.reshape(len(col), -1) if len(col) else values.reshape(0, 0)
+                else:
+                    out[key] = col.to_numpy(zero_copy_only=False)
+            except Exception as err:  # nulls in a numeric column, ragged lists
+                raise DatasetError(
+                    f"cannot read feature {key}: {err}", path=e.data_file, episode=e.name
+                ) from err
         return out
 
     def read_tactile(self, ep: int, frame: int) -> dict[str, np.ndarray]:
@@ -340,7 +371,7 @@ class LeRobotSource(EpisodeSource):
         row = int(e.rows[frame])
         out = {}
         for s in self.tactile_sensors:
-            key = tactile_key(s)
+            key = self._tactile_key[s]
             out[s] = _column_array(table[key].slice(row, 1), self.taxels[s], key, e.data_file, e.name)[0]
         return out
 
@@ -367,17 +398,16 @@ class LeRobotSource(EpisodeSource):
         return out
 
     def _png_frame(self, e: _Ep, frame: int, cam: str) -> np.ndarray:
-        from deco.data.deco50 import decode_jpeg
-
-        cell = self._data_table(e.data_file)[image_key(cam)][int(e.rows[frame])].as_py()
+        key = self._camera_key[cam]
+        cell = self._data_table(e.data_file)[key][int(e.rows[frame])].as_py()
         data = cell.get("bytes") if isinstance(cell, dict) else None
         if data:
-            return decode_jpeg(io.BytesIO(data), e.name, frame)  # type: ignore[arg-type]
+            return decode_image(bytes(data), e.name, frame, where=f"{e.data_file} ({key})")
         rel = cell.get("path") if isinstance(cell, dict) else None
         if rel:
-            return decode_jpeg(self.root / rel, e.name, frame)
+            return decode_image(self.root / rel, e.name, frame)
         raise DatasetError(
-            f"image {image_key(cam)} has neither bytes nor path",
+            f"image {key} has neither bytes nor path",
             path=e.data_file,
             episode=e.name,
             frame=frame,
@@ -390,5 +420,6 @@ class LeRobotSource(EpisodeSource):
         super().close()
 
 
-# The writer lives in its own module; it is part of this module's interface.
+# The writer lives in deco.data.lerobot_writer (it imports nothing of this reader); this name stays for
+# callers that import it from here.
 from deco.data.lerobot_writer import LeRobotWriter  # noqa: E402, F401

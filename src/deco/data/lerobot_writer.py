@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import os
 import shutil
 import uuid
@@ -46,13 +47,15 @@ class _StatsAccumulator:
         self.episodes: list[dict[str, dict[str, np.ndarray]]] = []
 
     @staticmethod
-    def of(x: np.ndarray, *, image: bool = False) -> dict[str, np.ndarray]:
-        if image:  # x: uint8 [N,H,W,3] samples -> per-channel stats in [0,1], shaped [3,1,1]
+    def of(x: np.ndarray, *, image: bool = False, frames: int | None = None) -> dict[str, np.ndarray]:
+        if image:  # x: uint8 [n,H,W,3] samples of `frames` frames -> per-channel stats in [0,1], [3,1,1]
             v = x.reshape(-1, 3).astype(np.float64) / 255.0
             stats = {"min": v.min(0), "max": v.max(0), "mean": v.mean(0), "std": v.std(0)}
             stats.update({q: np.quantile(v, p, axis=0) for q, p in QUANTILES.items()})
             stats = {k: s.reshape(3, 1, 1) for k, s in stats.items()}
-            stats["count"] = np.array([len(x)])
+            # The episode's frame count, not the number of sampled frames: the aggregate weights episodes
+            # by it, and a sample of ~16 frames stands for all of them.
+            stats["count"] = np.array([len(x) if frames is None else frames])
             return stats
         x = x.astype(np.float64)
         stats = {
@@ -114,9 +117,12 @@ class LeRobotWriter:
         *,
         fps: float,
         cameras: Sequence[str] = CAMERAS,
-        state_names: Sequence[str] = JOINT_NAMES,
-        action_names: Sequence[str] = JOINT_NAMES,
+        state_names: Sequence[str] | Mapping[str, Any] | None = JOINT_NAMES,
+        action_names: Sequence[str] | Mapping[str, Any] | None = JOINT_NAMES,
+        state_dim: int | None = None,
+        action_dim: int | None = None,
         tactile: Mapping[str, int] | None = None,
+        extra_features: Mapping[str, Mapping[str, Any]] | None = None,
         tasks: Sequence[str] = (),
         video: bool = True,
         codec: str = "h264",
@@ -133,8 +139,15 @@ class LeRobotWriter:
             raise FileExistsError(f"{self.root} already exists (pass overwrite=True to replace it)")
         self.fps = fps
         self.cameras = tuple(cameras)
-        self.state_names = list(state_names)
-        self.action_names = list(action_names)
+        # names as LeRobot keeps them: a list, a dict of lists, or None; the width comes from them or is given
+        self.state_names = list(state_names) if isinstance(state_names, (list, tuple)) else state_names
+        self.action_names = list(action_names) if isinstance(action_names, (list, tuple)) else action_names
+        self.state_dim = _width(state_dim, self.state_names, "state")
+        self.action_dim = _width(action_dim, self.action_names, "action")
+        self.extra_features = {k: dict(v) for k, v in (extra_features or {}).items()}
+        for key, ft in self.extra_features.items():
+            if not isinstance(ft.get("shape"), (list, tuple)) or "dtype" not in ft:
+                raise ValueError(f"extra feature {key!r} needs a dtype and a shape, got {ft}")
         self.tactile = dict(
             {"left": INSPIRE_HAND.num_taxels, "right": INSPIRE_HAND.num_taxels}
             if tactile is None
@@ -185,10 +198,12 @@ class LeRobotWriter:
                     "has_audio": False,
                 }
             feats[image_key(cam)] = ft
-        feats[OBS_STATE] = {"dtype": "float32", "shape": [len(self.state_names)], "names": self.state_names}
-        feats[ACTION] = {"dtype": "float32", "shape": [len(self.action_names)], "names": self.action_names}
+        feats[OBS_STATE] = {"dtype": "float32", "shape": [self.state_dim], "names": self.state_names}
+        feats[ACTION] = {"dtype": "float32", "shape": [self.action_dim], "names": self.action_names}
         for s, k in self.tactile.items():
             feats[tactile_key(s)] = {"dtype": "float32", "shape": [k], "names": None}
+        for key, ft in self.extra_features.items():
+            feats[key] = {"dtype": ft["dtype"], "shape": list(ft["shape"]), "names": ft.get("names")}
         for key, dtype in (
             ("timestamp", "float32"),
             ("frame_index", "int64"),
@@ -206,9 +221,10 @@ class LeRobotWriter:
         import pyarrow as pa
 
         fields = [
-            pa.field(OBS_STATE, pa.list_(pa.float32(), len(self.state_names))),
-            pa.field(ACTION, pa.list_(pa.float32(), len(self.action_names))),
+            pa.field(OBS_STATE, pa.list_(pa.float32(), self.state_dim)),
+            pa.field(ACTION, pa.list_(pa.float32(), self.action_dim)),
             *(pa.field(tactile_key(s), pa.list_(pa.float32(), k)) for s, k in self.tactile.items()),
+            *(pa.field(k, _extra_type(ft)) for k, ft in self.extra_features.items()),
         ]
         if not self.video:
             fields += [
@@ -222,7 +238,10 @@ class LeRobotWriter:
             pa.field("index", pa.int64()),
             pa.field(TASK_INDEX, pa.int64()),
         ]
-        return pa.schema(fields)
+        # The `huggingface` schema metadata tells `datasets` (and LeRobot's streaming dataset) that a
+        # {bytes, path} struct is an Image and a fixed list is a vector feature, as `datasets` writes it.
+        hf = {"info": {"features": {f.name: _hf_feature(f.type) for f in fields}}}
+        return pa.schema(fields, metadata={"huggingface": json.dumps(hf)})
 
     # -- episodes --
 
@@ -243,6 +262,7 @@ class LeRobotWriter:
         action: np.ndarray,
         tactile: Mapping[str, np.ndarray] | None = None,
         task: int | str = 0,
+        extras: Mapping[str, np.ndarray] | None = None,
         **_ignored: Any,
     ) -> int:
         """Append one episode; returns its episode_index.
@@ -261,10 +281,25 @@ class LeRobotWriter:
         n = len(state)
         if n == 0:
             raise ValueError("an episode needs at least one frame")
-        if state.shape != (n, len(self.state_names)) or action.shape != (n, len(self.action_names)):
+        if state.shape != (n, self.state_dim) or action.shape != (n, self.action_dim):
             raise ValueError(
-                f"state/action must be [{n},{len(self.state_names)}]; got {state.shape}, {action.shape}"
+                f"state/action must be [{n},{self.state_dim}] / [{n},{self.action_dim}]; got {state.shape}, "
+                f"{action.shape}"
             )
+        extras = dict(extras or {})
+        if set(extras) != set(self.extra_features):
+            raise ValueError(
+                f"extras must have the features {sorted(self.extra_features)}; got {sorted(extras)}"
+            )
+        extra_arrays = {}
+        for key, ft in self.extra_features.items():
+            x = np.asarray(extras[key], dtype=np.dtype(ft["dtype"]))
+            width = int(np.prod(ft["shape"]))
+            if x.size != n * width:
+                raise ValueError(
+                    f"extra feature {key!r} must have {width} values per frame; got shape {x.shape}"
+                )
+            extra_arrays[key] = x.reshape(n, width)
         if set(tactile) != set(self.tactile):
             raise ValueError(f"tactile must have the sensors {sorted(self.tactile)}; got {sorted(tactile)}")
         tac = {s: np.asarray(tactile[s], dtype=np.float32) for s in self.tactile}
@@ -307,13 +342,19 @@ class LeRobotWriter:
 
         ep_row: dict[str, Any] = {"episode_index": ep_index, "tasks": [task_name], "length": n}
         columns: dict[str, Any] = {
-            OBS_STATE: pa.FixedSizeListArray.from_arrays(pa.array(state.reshape(-1)), len(self.state_names)),
-            ACTION: pa.FixedSizeListArray.from_arrays(pa.array(action.reshape(-1)), len(self.action_names)),
+            OBS_STATE: pa.FixedSizeListArray.from_arrays(pa.array(state.reshape(-1)), self.state_dim),
+            ACTION: pa.FixedSizeListArray.from_arrays(pa.array(action.reshape(-1)), self.action_dim),
         }
         for s, t in tac.items():
             columns[tactile_key(s)] = pa.FixedSizeListArray.from_arrays(
                 pa.array(t.reshape(-1)), self.tactile[s]
             )
+        for key, x in extra_arrays.items():
+            ft = self.extra_features[key]
+            if _is_scalar(ft):
+                columns[key] = pa.array(x.reshape(-1))
+            else:
+                columns[key] = pa.FixedSizeListArray.from_arrays(pa.array(x.reshape(-1)), x.shape[1])
         if not self.video:
             for cam in self.cameras:
                 columns[image_key(cam)] = pa.array(
@@ -356,9 +397,11 @@ class LeRobotWriter:
         for s, t in tac.items():
             ep_stats[tactile_key(s)] = self._stats.of(t)
         for cam in self.cameras:
-            ep_stats[image_key(cam)] = self._stats.of(np.stack(samples[cam]), image=True)
+            ep_stats[image_key(cam)] = self._stats.of(np.stack(samples[cam]), image=True, frames=n)
         for key in ("timestamp", "frame_index", "episode_index", "index", TASK_INDEX):
             ep_stats[key] = self._stats.of(np.asarray(columns[key]).reshape(n, 1))
+        for key, x in extra_arrays.items():
+            ep_stats[key] = self._stats.of(x.astype(np.float64))
         self._stats.episodes.append(ep_stats)
         for feat, st in ep_stats.items():
             for name, value in st.items():
@@ -395,7 +438,8 @@ class LeRobotWriter:
     def _maybe_rotate_video(self, cam: str) -> None:
         v = self._videos[cam]
         enc = v["encoder"]
-        if enc is not None and enc.path.stat().st_size >= self.video_limit:
+        # The encoder may not have written anything yet (x264 and SVT-AV1 buffer their first frames).
+        if enc is not None and enc.path.is_file() and enc.path.stat().st_size >= self.video_limit:
             enc.close()
             v["encoder"] = None
             v["chunk"], v["file"] = next_file(v["chunk"], v["file"], self.chunks_size)
@@ -479,6 +523,38 @@ def _iter_frames(
                 raise ValueError(f"images[{cam!r}] has {len(images[cam])} frames but state has {n}")
         return ({cam: images[cam][f] for cam in cameras} for f in range(n))
     return images
+
+
+def _width(dim: int | None, names: Any, what: str) -> int:
+    if dim is not None:
+        return int(dim)
+    if isinstance(names, list):
+        return len(names)
+    raise ValueError(f"{what}_dim is needed when {what}_names is not a list (got {names!r})")
+
+
+def _is_scalar(ft: Mapping[str, Any]) -> bool:
+    return list(ft["shape"]) in ([], [1]) and not (isinstance(ft.get("names"), list) and ft["names"])
+
+
+def _extra_type(ft: Mapping[str, Any]) -> Any:
+    import pyarrow as pa
+
+    value = pa.from_numpy_dtype(np.dtype(ft["dtype"]))
+    return value if _is_scalar(ft) else pa.list_(value, int(np.prod(ft["shape"])))
+
+
+def _hf_feature(t: Any) -> dict[str, Any]:
+    """The `datasets` (4.x) feature description of an arrow type this writer uses."""
+    import pyarrow as pa
+
+    if pa.types.is_struct(t):
+        return {"_type": "Image"}
+    if pa.types.is_fixed_size_list(t):
+        return {"feature": _hf_feature(t.value_type), "length": t.list_size, "_type": "List"}
+    if pa.types.is_string(t):
+        return {"dtype": "string", "_type": "Value"}
+    return {"dtype": np.dtype(t.to_pandas_dtype()).name, "_type": "Value"}
 
 
 def _png_bytes(im: np.ndarray) -> bytes:

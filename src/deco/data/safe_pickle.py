@@ -45,12 +45,48 @@ _ALLOWED: frozenset[tuple[str, str]] = frozenset(
         ("builtins", "slice"),
         ("builtins", "bytearray"),
         ("_codecs", "encode"),
+        # Columns that pandas itself reads back from a table's metadata: categorical, datetime (with a
+        # time zone), timedelta, nullable Int64 / Float64 / boolean, string[python], a datetime index.
+        # Cython's __pyx_unpickle_NDArrayBacked builds an instance of a class that is itself resolved
+        # here, so it admits nothing beyond this list.
+        ("pandas._libs.arrays", "__pyx_unpickle_NDArrayBacked"),
+        *(
+            ("pandas", n)
+            for n in (
+                "NA",
+                "Categorical",
+                "CategoricalDtype",
+                "DatetimeIndex",
+                "DatetimeTZDtype",
+                "Int64Dtype",
+                "Float64Dtype",
+                "BooleanDtype",
+            )
+        ),
+        *(
+            ("pandas.arrays", n)
+            for n in ("BooleanArray", "DatetimeArray", "FloatingArray", "IntegerArray", "TimedeltaArray")
+        ),
+        ("pandas.core.indexes.datetimes", "_new_DatetimeIndex"),
+        ("pandas._libs.tslibs.offsets", "Day"),
+        ("datetime", "timedelta"),
+        ("datetime", "timezone"),
     ]
 )
 
 
+def _restore_arrow_array(*args: Any) -> Any:
+    """pyarrow's own array restore, then a full validation: arrow trusts the offsets it is given, and a
+    crafted string array whose offsets point past its buffer would crash the process when read."""
+    import pyarrow.lib
+
+    array = pyarrow.lib._restore_array(*args)
+    array.validate(full=True)
+    return array
+
+
 class _RestrictedUnpickler(pickle.Unpickler):
-    def __init__(self, file: io.BufferedIOBase, path: Path) -> None:
+    def __init__(self, file: Any, path: str | Path) -> None:
         super().__init__(file)
         self._path = path
 
@@ -63,6 +99,8 @@ class _RestrictedUnpickler(pickle.Unpickler):
                 "numbers, and anything else could run code",
                 path=self._path,
             )
+        if (module, name) == ("pyarrow.lib", "_restore_array"):
+            return _restore_arrow_array
         return super().find_class(module, name)
 
 
@@ -70,9 +108,18 @@ def safe_load_pickle(path: str | Path) -> Any:
     """Unpickle `path` admitting only the numpy/pandas classes a numeric table needs."""
     path = Path(path)
     with open(path, "rb") as f:
-        try:
-            return _RestrictedUnpickler(f, path).load()
-        except DatasetError:
-            raise
-        except Exception as e:  # truncated or garbled file, or pandas version skew
-            raise DatasetError(f"cannot unpickle: {type(e).__name__}: {e}", path=path) from e
+        return _load(f, path)
+
+
+def safe_loads_pickle(data: bytes, where: str | Path) -> Any:
+    """`safe_load_pickle` of bytes (a member of an archive); `where` names them in errors."""
+    return _load(io.BytesIO(data), where)
+
+
+def _load(f: Any, where: str | Path) -> Any:
+    try:
+        return _RestrictedUnpickler(f, where).load()
+    except DatasetError:
+        raise
+    except Exception as e:  # truncated or garbled file, an invalid arrow array, or pandas version skew
+        raise DatasetError(f"cannot unpickle: {type(e).__name__}: {e}", path=where) from e

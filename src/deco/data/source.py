@@ -1,4 +1,5 @@
-"""The interface every dataset reader implements, and `open_dataset`, which picks the reader.
+"""The interface every dataset reader implements (`EpisodeSource`); `deco.data.layouts.open_dataset` picks
+the reader. This module imports no reader: readers import it.
 
 A source is a list of episodes. It knows each episode's length and task without loading it, loads an
 episode's numeric streams on request (`episode_arrays`), and decodes one frame's camera views on request
@@ -34,7 +35,13 @@ class EpisodeSource(ABC):
     episode_tasks: list[int]  # task index of each episode (its first frame's)
     task_names: list[str]  # indexed by task index
     skipped: list[SkippedEpisode]  # bad episodes left out because skip_bad=True
-    skip_bad: bool
+    skip_bad: bool  # leave bad episodes out (all read once when the dataset opens) instead of raising
+    # What a conversion carries over beside the streams above (readers that know more set them):
+    state_names: Any = None  # the state feature's `names` (a list, or LeRobot's dict form), None = unknown
+    action_names: Any = None
+    robot_type: str | None = None
+    extra_features: dict[str, dict[str, Any]] = {}  # noqa: RUF012  other numeric features: key -> spec
+    unused_features: dict[str, str] = {}  # noqa: RUF012  features not read: key -> why
 
     @property
     def num_episodes(self) -> int:
@@ -67,6 +74,10 @@ class EpisodeSource(ABC):
         aspect ratio for fit_mode "letterbox"); a reader may then decode at a reduced size no smaller
         than needed (JPEG DCT scaling), which is faster and changes the final pixels negligibly."""
 
+    def episode_extras(self, ep: int) -> dict[str, np.ndarray]:
+        """The `extra_features` of episode `ep`, [N, ...] each in its own dtype."""
+        return {}
+
     def read_tactile(self, ep: int, frame: int) -> dict[str, np.ndarray]:
         """Raw taxels of one frame, float32 [K] per sensor. Readers with per-frame files override this."""
         cache = self._proc_cache()
@@ -75,6 +86,27 @@ class EpisodeSource(ABC):
             cache["tactile_ep"] = ep
             cache["tactile"] = {s: arrays[tactile_key(s)] for s in self.tactile_sensors}
         return {s: a[frame] for s, a in cache["tactile"].items()}
+
+    def _screen_episodes(self) -> None:
+        """With skip_bad: read every episode's arrays now (tables, taxels), so that a bad one is left out
+        before anything splits or samples the dataset (a bad sole validation episode would otherwise stop
+        training later). Images are checked when decoded (`ChunkDataset` skips and reports them)."""
+        keep = []
+        for i in range(self.num_episodes):
+            try:
+                self.episode_arrays(i)
+                keep.append(i)
+            except DatasetError as err:
+                self.skipped.append(SkippedEpisode(self.episode_names[i], str(err)))
+        if not keep:
+            raise DatasetError(f"every episode is bad ({len(self.skipped)} skipped)", path=self.root)
+        if len(keep) < self.num_episodes:
+            episodes = self.__dict__["_episodes"]
+            self.__dict__["_episodes"] = [episodes[i] for i in keep]
+            self.episode_names = [self.episode_names[i] for i in keep]
+            self.episode_lengths = [self.episode_lengths[i] for i in keep]
+            self.episode_tasks = [self.episode_tasks[i] for i in keep]
+        self.close()
 
     def close(self) -> None:
         """Release open files and decoders of this process (they reopen on the next read)."""
@@ -102,6 +134,8 @@ class EpisodeSource(ABC):
             f"  cameras {list(self.cameras)}, tactile {dict(self.taxels)}, "
             f"state {self.state_dim}, action {self.action_dim}",
         ]
+        for key, why in self.unused_features.items():
+            lines.append(f"  not read: {key} ({why})")
         if self.skipped:
             lines.append(f"  skipped {len(self.skipped)} bad episodes:")
             lines += [f"    {s}" for s in self.skipped]
@@ -120,23 +154,3 @@ def check_finite(array: np.ndarray, what: str, *, path: str | Path, episode: str
             episode=episode,
             frame=bad[0],
         )
-
-
-def open_dataset(root: str | Path, *, skip_bad: bool = False, **kwargs: Any) -> EpisodeSource:
-    """Open a dataset, detecting its layout.
-
-    A root with `meta/info.json` is a LeRobot dataset (v3.0 or v2.1); a root holding episode folders
-    (each with a `data.pkl`, possibly nested in sub-task folders) is the DECO-50 layout. With
-    `skip_bad=True` bad episodes are left out and listed in `source.skipped`; otherwise the first bad
-    episode raises a DatasetError.
-    """
-    root = Path(root)
-    if not root.exists():
-        raise FileNotFoundError(f"dataset root {root} does not exist")
-    if (root / "meta" / "info.json").is_file():
-        from deco.data.lerobot import LeRobotSource
-
-        return LeRobotSource(root, skip_bad=skip_bad, **kwargs)
-    from deco.data.deco50 import Deco50Source
-
-    return Deco50Source(root, skip_bad=skip_bad, **kwargs)

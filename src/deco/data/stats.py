@@ -3,7 +3,7 @@
     {"observation.state": {"mean", "std", "min", "max", "q01", "q99": [S], "count": N},
      "action": {... [A] ...},
      "observation.tactile.<s>": {"max": float, "min": float, "count": N},
-     "num_episodes": E, "num_frames": N, "task_names": [...], "skipped": [...]}
+     "num_episodes": E, "num_frames": N, "task_names": [...], "task_indices": [...], "skipped": [...]}
 
 std is the population standard deviation. Quantiles are exact (numpy's linear interpolation over all
 frames): state and action are small enough to hold (28 floats each per frame), and taxels need only
@@ -97,6 +97,8 @@ def compute_stats(
     stats["num_episodes"] = len(good)
     stats["num_frames"] = frames
     stats["task_names"] = list(source.task_names)
+    # The task indices these statistics (and so a policy trained with them) actually saw.
+    stats["task_indices"] = sorted({int(source.episode_tasks[ep]) for ep, _ in good})
     stats["skipped"] = skipped
     return stats
 

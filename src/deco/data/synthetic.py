@@ -64,3 +64,59 @@ def write_synthetic_deco50(
         write_episode(folder / f"episode_{i:06d}", **ep)
         written.append(ep)
     return written
+
+
+def write_released_deco50(
+    root: str | Path,
+    lengths: list[int],
+    *,
+    height: int = 720,
+    width: int = 1280,
+    tasks: list[int] | None = None,
+    compress: bool = True,
+    id_width: int = 6,
+    json_table: bool = True,
+    seed: int = 0,
+) -> list[dict[str, Any]]:
+    """Episodes as DECO-50 is released: `task<t>/data-t<t>-0/episode_<i>.tar.gz` (or `.tar`), each holding
+    `episode_<i>/colors/<id>_color_{0,1}.jpg` with `id_width`-digit frame ids and large JPEGs,
+    `tactiles/<id>_{left,right}_ee_tactile.npy`, `data.pkl` and (with `json_table`) `data.json` beside it.
+    Returns what was written, episode by episode."""
+    import json
+    import shutil
+    import tarfile
+    import tempfile
+
+    from deco.data.deco50 import write_episode
+    from deco.data.deco50_episodes import COLOR_RE, TACTILE_RE
+    from deco.data.deco50_table import make_table
+
+    root = Path(root)
+    tasks = tasks or [0] * len(lengths)
+    written = []
+    with tempfile.TemporaryDirectory(dir=root.parent if root.parent.exists() else None) as tmp:
+        for i, (n, task) in enumerate(zip(lengths, tasks)):
+            ep = synthetic_episode(n, height=height, width=width, seed=seed + i, task_index=task)
+            name = f"episode_{i:04d}"
+            d = write_episode(Path(tmp) / name, **ep)
+            for sub, pattern in (("colors", COLOR_RE), ("tactiles", TACTILE_RE)):
+                for f in sorted((d / sub).iterdir()):
+                    m = pattern.match(f.name)
+                    assert m is not None
+                    f.rename(f.with_name(f"{int(m.group(1)):0{id_width}d}{f.name[len(m.group(1)) :]}"))
+            if json_table:
+                table = make_table(ep["state"].astype(np.float64), ep["action"].astype(np.float64), task)
+                (d / "data.json").write_text(json.dumps(table.to_dict("list"), default=_json_number))
+            out = root / f"task{task}" / f"data-t{task}-0" / f"{name}.tar{'.gz' if compress else ''}"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with tarfile.open(out, "w:gz" if compress else "w") as tar:
+                tar.add(d, arcname=name)
+            shutil.rmtree(d)
+            written.append(ep)
+    return written
+
+
+def _json_number(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON: {type(x).__name__}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
@@ -58,10 +59,35 @@ def _grid_positions(layout: PadLayout) -> dict[str, tuple[int, int]]:
     return pos
 
 
+# The colour scale of every tactile picture: untouched taxels pale yellow, harder presses orange to dark
+# red, on a mid-grey background, so that the hand's pads are visible before anything touches them.
+# Colour = cmap((value / vmax) ** TACTILE_GAMMA): the cube root spreads the light touches that are most
+# of what a hand feels (a lid press reads a few hundred of the 4095 raw units) over half the scale.
+TACTILE_CMAP = "YlOrRd"
+TACTILE_GAMMA = 1 / 3
+BACKGROUND = (92, 92, 100)
+
+
+@functools.lru_cache(maxsize=8)
 def _colormap(name: str) -> np.ndarray:
     import matplotlib
 
-    return (matplotlib.colormaps[name](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
+    lut = (matplotlib.colormaps[name](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
+    lut.flags.writeable = False  # shared by every call
+    return lut
+
+
+def _layout_positions(layout: PadLayout) -> tuple[dict[str, tuple[int, int]], int, int]:
+    pos = _inspire_positions(layout) or _grid_positions(layout)
+    rows = max(pos[p.name][0] + p.rows for p in layout.pads) + 2  # one cell of margin around
+    cols = max(pos[p.name][1] + p.cols for p in layout.pads) + 2
+    return pos, rows, cols
+
+
+def heatmap_cells(layout: PadLayout = INSPIRE_HAND) -> tuple[int, int]:
+    """(rows, cols) of taxel cells in the hand diagram, margin included: size a tile to a multiple."""
+    _, rows, cols = _layout_positions(layout)
+    return rows, cols
 
 
 def tactile_heatmap_image(
@@ -71,39 +97,121 @@ def tactile_heatmap_image(
     *,
     vmax: float | None = None,
     mirror: bool = False,
-    cmap: str = "inferno",
+    cmap: str = TACTILE_CMAP,
+    gamma: float = TACTILE_GAMMA,
 ) -> np.ndarray:
-    """uint8 [H,W,3] image of one hand's taxels: each pad a grid of cells coloured by value / vmax
-    (default: the sensor's largest raw reading), on a dark background, laid out as a hand.
-    `mirror` flips left-right (e.g. to draw a left hand)."""
+    """uint8 [H,W,3] image of one hand's taxels laid out as a hand (fingers up, thumb at the side): each
+    pad a grid of cells coloured by cmap((value / vmax) ** gamma), vmax defaulting to the sensor's raw
+    maximum (4095 for the Inspire hand), on a grey background. `mirror` flips left-right (a left hand)."""
     taxels = np.asarray(taxels, dtype=np.float32).reshape(-1)
     if taxels.size != layout.num_taxels:
         raise ValueError(f"layout {layout.name!r} has {layout.num_taxels} taxels, got {taxels.size}")
-    pos = _inspire_positions(layout) or _grid_positions(layout)
-    rows = max(r + p.rows for p, (r, _) in ((p, pos[p.name]) for p in layout.pads))
-    cols = max(c + p.cols for p, (_, c) in ((p, pos[p.name]) for p in layout.pads))
-    canvas = np.full((rows + 2, cols + 2), -1.0, dtype=np.float32)  # -1: background
+    pos, rows, cols = _layout_positions(layout)
+    canvas = np.full((rows, cols), -1.0, dtype=np.float32)  # -1: background
     scale = float(vmax if vmax is not None else layout.max_raw)
     for pad, off in zip(layout.pads, layout.offsets):
         r, c = pos[pad.name]
         values = taxels[off : off + pad.size].reshape(pad.rows, pad.cols)
-        canvas[r + 1 : r + 1 + pad.rows, c + 1 : c + 1 + pad.cols] = np.clip(
-            values / max(scale, 1e-8), 0.0, 1.0
+        canvas[r + 1 : r + 1 + pad.rows, c + 1 : c + 1 + pad.cols] = (
+            np.clip(values / max(scale, 1e-8), 0.0, 1.0) ** gamma
         )
     if mirror:
         canvas = canvas[:, ::-1]
     lut = _colormap(cmap)
     img = lut[(np.clip(canvas, 0, 1) * 255).astype(np.int64)]
-    img[canvas < 0] = (24, 24, 28)
+    img[canvas < 0] = BACKGROUND
     # nearest-neighbour upscale to fit `size`, keeping square cells, centred
     h, w = size
     k = max(1, min(h // canvas.shape[0], w // canvas.shape[1]))
     big = img.repeat(k, axis=0).repeat(k, axis=1)
-    out = np.full((h, w, 3), (24, 24, 28), dtype=np.uint8)
+    out = np.full((h, w, 3), BACKGROUND, dtype=np.uint8)
     bh, bw = min(h, big.shape[0]), min(w, big.shape[1])
     top, left = (h - bh) // 2, (w - bw) // 2
     out[top : top + bh, left : left + bw] = big[:bh, :bw]
     return out
+
+
+@functools.lru_cache(maxsize=8)
+def label_font(size: int = 13):  # type: ignore[no-untyped-def]
+    """Pillow's bundled scalable font (no system fonts needed)."""
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=size)
+
+
+def colorbar_ticks(vmax: float, gamma: float = TACTILE_GAMMA, n: int = 5) -> list[tuple[float, float]]:
+    """(raw value, position in [0, 1] along the colour bar) of `n` round ticks from 0 to vmax."""
+    ticks = []
+    for f in np.linspace(0.0, 1.0, n):
+        raw = vmax * f ** (1.0 / gamma)
+        if 0 < f < 1:  # round to two significant digits; the ends stay exact
+            raw = float(f"{raw:.2g}")
+        ticks.append((raw, (raw / vmax) ** gamma if vmax > 0 else 0.0))
+    return ticks
+
+
+def tactile_colorbar_image(
+    width: int,
+    *,
+    vmax: float,
+    gamma: float = TACTILE_GAMMA,
+    cmap: str = TACTILE_CMAP,
+    label: str | None = None,
+    background: tuple[int, int, int] = (255, 255, 255),
+) -> np.ndarray:
+    """uint8 [H, width, 3]: the tactile colour scale as a horizontal bar with raw-value ticks and a label."""
+    from PIL import Image, ImageDraw
+
+    if label is None:
+        root = {0.5: "square-root", 1 / 3: "cube-root", 1.0: "linear"}.get(gamma, f"power {gamma:.2g}")
+        label = f"taxel reading, raw units ({root} colour scale)"
+    font = label_font(12)
+    bar_h, pad = 10, 8
+    height = bar_h + 2 * 16 + 4
+    img = Image.new("RGB", (width, height), background)
+    draw = ImageDraw.Draw(img)
+    x0, x1 = pad, width - pad
+    lut = _colormap(cmap)
+    ramp = lut[np.linspace(0, 255, max(1, x1 - x0)).astype(np.int64)][None].repeat(bar_h, axis=0)
+    img.paste(Image.fromarray(ramp), (x0, 16))
+    draw.text((x0, 1), label, fill=(0, 0, 0), font=font)
+    for raw, at in colorbar_ticks(vmax, gamma):
+        x = x0 + at * (x1 - x0 - 1)
+        draw.line([(x, 16 + bar_h), (x, 16 + bar_h + 3)], fill=(0, 0, 0))
+        text = f"{raw:.0f}"
+        w = draw.textlength(text, font=font)
+        draw.text((min(max(x - w / 2, 0), width - w), 16 + bar_h + 4), text, fill=(0, 0, 0), font=font)
+    return np.asarray(img)
+
+
+def _curve_groups(dim: int) -> list[tuple[str, slice]]:
+    """Panels of the state/action curves: the DECO-50 body parts for 28-D vectors, else one panel."""
+    from deco.constants import (
+        HEAD_SLICE,
+        LEFT_ARM_SLICE,
+        LEFT_HAND_SLICE,
+        RIGHT_ARM_SLICE,
+        RIGHT_HAND_SLICE,
+        STATE_DIM,
+    )
+
+    if dim != STATE_DIM:
+        return [(f"state / action ({dim} dims)", slice(0, dim))]
+    return [
+        ("left arm (7 joints, rad)", LEFT_ARM_SLICE),
+        ("left hand (6 actuators)", LEFT_HAND_SLICE),
+        ("right arm (7 joints, rad)", RIGHT_ARM_SLICE),
+        ("right hand (6 actuators)", RIGHT_HAND_SLICE),
+        ("head (yaw, pitch, rad)", HEAD_SLICE),
+    ]
+
+
+def task_label(source, task_index: int) -> str:  # type: ignore[no-untyped-def]
+    """The task's name from the dataset ("lid_press (task 1)"), or "task N" when it has no name."""
+    names = list(getattr(source, "task_names", []) or [])
+    if 0 <= task_index < len(names) and names[task_index]:
+        return f"{names[task_index]} (task {task_index})"
+    return f"task {task_index}"
 
 
 def render_episode_video(
@@ -115,12 +223,16 @@ def render_episode_video(
     max_frames: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
-    """An mp4 of one episode: both camera views, each hand's taxels on the hand diagram, and the state
-    and action curves with a cursor at the current frame."""
+    """An mp4 of one episode: both camera views, each hand's taxels on the hand diagram with the colour
+    scale, and the state (solid) and action (dashed) curves, one panel per body part, with a cursor at the
+    current frame. The title names the episode, the task and the frame."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import PowerNorm
+    from matplotlib.lines import Line2D
 
     from deco.constants import ACTION, OBS_STATE
     from deco.data.video import VideoEncoder
@@ -131,33 +243,59 @@ def render_episode_video(
     n = source.episode_lengths[episode]
     frames = list(range(0, n, max(1, stride)))[:max_frames]
     cams, sensors = source.cameras, source.tactile_sensors
-    ncols = max(len(cams), len(sensors), 1)
-    fig = plt.figure(figsize=(4 * ncols, 8), dpi=80)
-    grid = fig.add_gridspec(3, ncols, height_ratios=[3, 3, 2])
-    cam_axes = [fig.add_subplot(grid[0, i]) for i in range(len(cams))]
-    tac_axes = [fig.add_subplot(grid[1, i]) for i in range(len(sensors))]
-    curve_ax = fig.add_subplot(grid[2, :])
+    groups = _curve_groups(arrays[OBS_STATE].shape[1])
+    n_tiles = len(cams) + len(sensors)
+    fig = plt.figure(figsize=(3.6 * max(n_tiles, len(groups), 1), 7.2), dpi=80)
+    grid = fig.add_gridspec(2, 1, height_ratios=[3, 2], hspace=0.3)
+    top = grid[0].subgridspec(1, max(n_tiles, 1))
+    bottom = grid[1].subgridspec(1, len(groups), wspace=0.3)
+    tile_axes = [fig.add_subplot(top[0, i]) for i in range(n_tiles)]
+    curve_axes = [fig.add_subplot(bottom[0, g]) for g in range(len(groups))]
     t = np.arange(n) / source.fps
-    curve_ax.plot(t, arrays[OBS_STATE], lw=0.8, alpha=0.6)
-    curve_ax.set_prop_cycle(None)
-    curve_ax.plot(t, arrays[ACTION], lw=0.8, ls="--", alpha=0.6)
-    curve_ax.set_xlabel("time [s] (solid: state, dashed: action)")
-    cursor = curve_ax.axvline(0.0, color="k", lw=1)
+    cursors = []
+    for ax, (name, sl) in zip(curve_axes, groups):
+        ax.plot(t, arrays[OBS_STATE][:, sl], lw=1.0)
+        ax.set_prop_cycle(None)
+        ax.plot(t, arrays[ACTION][:, sl], lw=1.0, ls="--")
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("time [s]", fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3)
+        cursors.append(ax.axvline(0.0, color="k", lw=1))
+    style = [Line2D([], [], color="0.3", lw=1.0), Line2D([], [], color="0.3", lw=1.0, ls="--")]
+    curve_axes[0].legend(style, ["state", "action"], fontsize=8, loc="best", framealpha=0.8)
     first = source.read_images(episode, 0)
     cam_im = []
-    for ax, cam in zip(cam_axes, cams):
+    for ax, cam in zip(tile_axes, cams):
         cam_im.append(ax.imshow(first[cam]))
-        ax.set_title(f"camera {cam}")
+        ax.set_title(f"{cam} camera", fontsize=10)
         ax.axis("off")
+    rows, cols = heatmap_cells(INSPIRE_HAND)
     tac_im = []
-    for ax, s in zip(tac_axes, sensors):
+    for ax, s in zip(tile_axes[len(cams) :], sensors):
         key = tactile_key(s)
         layout = INSPIRE_HAND if source.taxels[s] == INSPIRE_HAND.num_taxels else None
-        tac_im.append((ax.imshow(np.zeros((8, 8, 3), np.uint8)), key, layout, s == "left"))
-        ax.set_title(f"tactile {s}")
+        blank = np.zeros((6 * rows, 6 * cols, 3) if layout else (8, 8, 3), np.uint8)
+        tac_im.append((ax.imshow(blank), key, layout, s == "left"))
+        ax.set_title(f"{s} hand, taxels" + (" (mirrored)" if s == "left" else ""), fontsize=10)
         ax.axis("off")
-    vmax = {key: max(float(arrays[key].max()), 1.0) for _, key, _, _ in tac_im}
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    # One fixed scale for every frame: the sensor's raw range (4095 for the Inspire hand).
+    vmax = {
+        key: float(layout.max_raw if layout else max(arrays[key].max(), 1.0)) for _, key, layout, _ in tac_im
+    }
+    if tac_im:
+        norm = PowerNorm(TACTILE_GAMMA, vmin=0.0, vmax=max(vmax.values()))
+        bar = fig.colorbar(
+            ScalarMappable(norm=norm, cmap=TACTILE_CMAP),
+            ax=tile_axes[len(cams) :],
+            orientation="horizontal",
+            fraction=0.06,
+            pad=0.02,
+            aspect=40,
+        )
+        bar.set_ticks([raw for raw, _ in colorbar_ticks(norm.vmax)])
+        bar.set_label("taxel reading, raw units (cube-root colour scale)", fontsize=9)
+        bar.ax.tick_params(labelsize=8)
     out = Path(out)
     encoder = None
     try:
@@ -167,16 +305,17 @@ def render_episode_video(
                 im.set_data(images[cam])
             for im, key, layout, mirror in tac_im:
                 if layout is not None:
+                    size = (6 * rows, 6 * cols)
                     im.set_data(
-                        tactile_heatmap_image(
-                            arrays[key][f], layout, (256, 256), vmax=vmax[key], mirror=mirror
-                        )
+                        tactile_heatmap_image(arrays[key][f], layout, size, vmax=vmax[key], mirror=mirror)
                     )
                 else:
                     im.set_data(np.repeat(arrays[key][f][None, :, None] / vmax[key], 3, axis=2).clip(0, 1))
-            cursor.set_xdata([t[f], t[f]])
+            for cursor in cursors:
+                cursor.set_xdata([t[f], t[f]])
+            task = task_label(source, int(arrays["task_index"][f]))
             fig.suptitle(
-                f"{source.episode_names[episode]}  frame {f}/{n - 1}  task {int(arrays['task_index'][f])}"
+                f"{source.episode_names[episode]}   {task}   frame {f}/{n - 1} ({t[f]:.2f} s)", fontsize=12
             )
             fig.canvas.draw()
             rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import sys
 from pathlib import Path
 
 
@@ -28,10 +29,41 @@ def checkpoint_policy(checkpoint: str, adapter: str | None, threads: int, env: o
     """Build the policy in a worker (module level, so that worker processes can unpickle it)."""
     import torch
 
-    from deco.policy import Policy
+    from deco.runtime import PolicyRuntime
 
     torch.set_num_threads(threads)
-    return Policy.from_checkpoint(checkpoint, adapter=adapter, device="cpu")
+    return PolicyRuntime.from_checkpoint(checkpoint, adapter=adapter, device="cpu")
+
+
+def untrained_task_warning(checkpoint: str | Path, adapter: str | Path | None, task: str) -> str | None:
+    """A warning when DECO-Sim `task`'s task index is not among those the checkpoint was trained on.
+
+    The training statistics (`normalization.json`, the adapter's when one is given) list the task indices
+    of the training episodes under "task_indices"; statistics written before that was recorded give no
+    warning. A policy asked for a task it never saw gets an untrained task embedding: its success rate
+    says little about the policy.
+    """
+    import json
+
+    from deco.sim.tasks import get_task
+
+    stats_path = Path(adapter if adapter else checkpoint) / "normalization.json"
+    try:
+        stats = json.loads(stats_path.read_text())
+    except (OSError, ValueError):
+        return None  # loading the policy reports an unreadable checkpoint properly
+    seen = stats.get("task_indices")
+    if seen is None:
+        return None
+    index = get_task(task).task_index
+    if index in seen:
+        return None
+    names = stats.get("task_names") or []
+    trained = ", ".join(f"{i} ({names[i]})" if i < len(names) else str(i) for i in seen)
+    return (
+        f"task {task!r} has task index {index}, but {stats_path.parent} was trained only on task indices "
+        f"[{trained}]: this evaluates an untrained task embedding"
+    )
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -41,6 +73,9 @@ def _eval(args: argparse.Namespace) -> int:
     if not Path(args.checkpoint).is_dir():
         raise SystemExit(f"deco eval: checkpoint {args.checkpoint} is not a directory")
     out = Path(args.out or Path("outputs") / "eval" / args.task)
+    warning = untrained_task_warning(args.checkpoint, args.adapter, args.task)
+    if warning is not None:
+        print(f"deco eval: warning: {warning}", file=sys.stderr)
     threads = max(1, (os.cpu_count() or 1) // max(1, args.workers))
     factory = functools.partial(checkpoint_policy, args.checkpoint, args.adapter, threads)
     results = run_episodes(
@@ -58,6 +93,7 @@ def _eval(args: argparse.Namespace) -> int:
         "adapter": args.adapter,
         "seed": args.seed,
         "workers": args.workers,
+        "warnings": [] if warning is None else [warning],
     }
     paths = write_report(results, out, task=args.task, extra=extra)
     print(summarize(results, args.task)["table"])

@@ -39,7 +39,9 @@ def summarize(results: Sequence[EpisodeResult], task: str) -> dict[str, Any]:
     stages = results[0].stages if results else ()
     per_stage = []
     for i, name in enumerate(stages):
-        k = sum(r.stage > i for r in results)
+        # Each stage from its own condition: a block knocked upward counts as lifted even if the plate,
+        # an earlier stage, never moved.
+        k = sum(r.reached(i) for r in results)
         s_lo, s_hi = wilson_interval(k, n)
         per_stage.append(
             {"stage": i + 1, "name": name, "reached": k, "rate": k / n if n else 0.0, "ci95": [s_lo, s_hi]}

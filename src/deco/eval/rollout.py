@@ -1,9 +1,9 @@
 """Closed-loop evaluation in DECO-Sim: roll a policy out for N seeded episodes, optionally in parallel.
 
 A policy is anything with `reset()` and `select_action(obs) -> array [28]` taking the environment's
-observation dict (`deco.policy.Policy` and the scripted experts both qualify). A policy with a `features`
-mapping (deco's Policy) gets only the observation keys it names, so a vision-only checkpoint runs in
-the tactile simulator. It is built per
+observation dict (`deco.runtime.PolicyRuntime` and the scripted experts both qualify). A policy with a
+`features` mapping (deco's PolicyRuntime) gets only the observation keys it names, so a vision-only
+checkpoint runs in the tactile simulator. It is built per
 worker process by `policy_factory(env)`, which must be picklable when `workers > 1` (a module-level
 function or a `functools.partial` of one). Episode k runs `env.reset(seed + k)`, whatever the worker count,
 so results do not depend on how episodes are spread over processes.
@@ -44,16 +44,28 @@ class EpisodeResult:
     seconds: float  # wall time of the episode, policy included
     video: str | None = None
     error: str | None = None
+    # Per stage, whether that stage's own condition held at some step (the simulator's "stages_reached");
+    # None when the simulator did not report it, and the cumulative `stage` is all there is.
+    stages_reached: tuple[bool, ...] | None = None
+
+    def reached(self, i: int) -> bool:
+        """Whether stage i (0-based) was reached: from its own condition when known, else cumulatively."""
+        if self.stages_reached is not None:
+            return bool(self.stages_reached[i])
+        return self.stage > i
 
     def to_json(self) -> dict:
         d = asdict(self)
         d["stages"] = list(self.stages)
+        d["stages_reached"] = [self.reached(i) for i in range(len(self.stages))]
         return d
 
 
 def expert_factory(env: Any) -> PolicyLike:
     """The task's scripted expert as a policy (picklable: use it with any number of workers)."""
-    return env.task.make_expert(env)
+    from deco.sim.experts import make_expert
+
+    return make_expert(env)
 
 
 def run_episodes(
@@ -145,7 +157,8 @@ def _run_episode(
     # always produces touch, and a vision-only policy rightly refuses keys it was not trained on.
     features = getattr(policy, "features", None)
     keep = set(features) if isinstance(features, Mapping) else None
-    frames = [compose_frame(obs)] if video_dir is not None else None
+    title = f"{env.task.name}   episode {episode}, seed {seed}"
+    frames = [compose_frame(obs, info, title=title)] if video_dir is not None else None
     error = None
     while True:
         try:
@@ -157,7 +170,7 @@ def _run_episode(
             error = f"{type(e).__name__}: {e}"
             break
         if frames is not None:
-            frames.append(compose_frame(obs))
+            frames.append(compose_frame(obs, info, title=title))
         if terminated or truncated:
             break
     video = None
@@ -168,6 +181,12 @@ def _run_episode(
         video = str(write_video(video_dir / f"episode_{episode:03d}_seed{seed}_{status}.mp4", frames))
     success = bool(info["success"]) and error is None
     failure = "error" if error is not None else None if success else (info.get("failure") or "timeout")
+    reached = info.get("stages_reached")
+    if reached is not None and len(reached) != len(info["stages"]):
+        raise ValueError(
+            f"the simulator's stages_reached has {len(reached)} entries for the {len(info['stages'])} stages "
+            f"{list(info['stages'])}"
+        )
     return EpisodeResult(
         episode=episode,
         seed=seed,
@@ -179,4 +198,5 @@ def _run_episode(
         seconds=time.perf_counter() - t0,
         video=video,
         error=error,
+        stages_reached=None if reached is None else tuple(bool(x) for x in reached),
     )

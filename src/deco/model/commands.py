@@ -17,7 +17,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("import-reference", help="convert a reference DECO state dict to a deco checkpoint")
     p.add_argument("state_dict", help="reference .pth (read with weights_only=True) or .safetensors")
     p.add_argument("out_dir", help="checkpoint directory to write")
-    p.add_argument("--preset", required=True, help="preset whose shapes the state dict has")
+    p.add_argument(
+        "--preset",
+        help="preset whose shapes the state dict has; default: found from the tensor names and shapes",
+    )
     p.add_argument("--stats", help="dataset statistics JSON (`deco stats`), stored as normalization.json")
     p.set_defaults(func=_import_reference)
 
@@ -28,6 +31,10 @@ def preset_info(name: str) -> dict[str, Any]:
 
     preset = get_preset(name)
     cfg = preset.model
+    if cfg.policy != "deco":  # DP, DP.t, ACT
+        from deco.baselines.policies import baseline_info
+
+        return baseline_info(preset)
     model = DECO(cfg)
     total = count_parameters(model)
     mark_trainable(model, preset.train.stage)
@@ -73,7 +80,8 @@ def _info(args: argparse.Namespace) -> int:
     print(
         f"parameters  {info['total_params']:,} total, {info['trainable_params']:,} trainable ({info['stage']} stage)"
     )
-    print(f"            {info['unused_params']:,} in the last block's image stream are kept but never run")
+    if info["unused_params"]:
+        print(f"            {info['unused_params']:,} in the last block's image stream are kept but never run")
     print(
         f"tokens      image {t['image']} ({t['image_per_view']} per view), action {t['action']}, "
         f"tactile {t['tactile']}, state {t['state']}"
@@ -87,11 +95,22 @@ def _import_reference(args: argparse.Namespace) -> int:
     from deco.checkpoint import save_checkpoint
     from deco.config import get_preset, to_dict
     from deco.model import DECO
-    from deco.model.reference import import_reference_state_dict, read_reference_state_dict
+    from deco.model.reference import detect_preset, import_reference_state_dict, read_reference_state_dict
 
-    preset = get_preset(args.preset)
+    ref = read_reference_state_dict(args.state_dict)
+    name = args.preset
+    if name is None:
+        name = detect_preset(ref)
+        cfg = get_preset(name).model
+        print(
+            f"preset {name} (found from the shapes of {len(ref)} tensors): action {cfg.action_dim}, "
+            f"state {cfg.state_dim}, chunk {cfg.chunk_size}, {cfg.num_views} views, tasks {cfg.num_tasks}, "
+            f"tactile {cfg.tactile}, adapter rank {cfg.adapter_rank}; image size {cfg.image_size[0]}x"
+            f"{cfg.image_size[1]} is the preset's (shapes do not fix it; pass --preset to choose another)"
+        )
+    preset = get_preset(name)
     model = DECO(preset.model)
-    weights = import_reference_state_dict(model, read_reference_state_dict(args.state_dict))
+    weights = import_reference_state_dict(model, ref)
     model.load_state_dict(weights)
     stats = None
     if args.stats:

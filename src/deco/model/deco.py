@@ -114,15 +114,21 @@ class DECO(nn.Module):
     # ---- per-chunk encoding --------------------------------------------------------------------------
     def encode(
         self,
-        images: Tensor,  # [B, V, 3, H, W] float, ImageNet-normalised
+        images: Tensor | None = None,  # [B, V, 3, H, W] float, ImageNet-normalised
         state: Tensor | None = None,  # [B, S] normalised
         task: Tensor | None = None,  # [B] int64
         tactile: Tensor | None = None,  # taxels [B, S_tac, K] in [0, 1], or images [B, S_tac, 3, h, w]
         prompt: Tensor | None = None,  # [B, L_p, prompt_dim]
         prompt_mask: Tensor | None = None,  # [B, L_p] bool, True = real token
+        image_tokens: Tensor | None = None,  # [B, L_img, D]: `img_tokens(images)` computed earlier
     ) -> Context:
         cfg = self.cfg
-        img, (h, w) = self.img_tokens(images)  # [B, L_img, D]
+        if image_tokens is not None:
+            img, (h, w) = image_tokens, cfg.feature_hw  # a frozen trunk's cached tokens
+        elif images is not None:
+            img, (h, w) = self.img_tokens(images)  # [B, L_img, D]
+        else:
+            raise ValueError("pass images [B, V, 3, H, W] or their image_tokens [B, L_img, D]")
         b = img.shape[0]
         cond = torch.zeros(b, cfg.dim, device=img.device, dtype=img.dtype)
         if cfg.tactile != "none" and tactile is None:

@@ -109,6 +109,13 @@ class Rope2D(nn.Module):
     def tables(self, h: int, w: int, device: torch.device, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
         key = (h, w, device, dtype)
         if key not in self._cache:
+            self._cache[key] = self._build(h, w, device, dtype)
+        return self._cache[key]
+
+    def _build(self, h: int, w: int, device: torch.device, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+        # Plain tensors even when the first call runs under torch.inference_mode: the cache outlives
+        # that call, and an inference tensor cannot be saved for backward by a later training step.
+        with torch.inference_mode(False), torch.no_grad():
             axis_dim = self.head_dim // 2  # dims per axis
             n = axis_dim // 2  # frequencies per axis
             inv_freq = self.theta ** (-torch.arange(n, dtype=torch.float64) * 2 / axis_dim)
@@ -117,8 +124,7 @@ class Rope2D(nn.Module):
             pr, pc = torch.meshgrid(rows.double(), cols.double(), indexing="ij")  # [h, w]
             ang = torch.cat([pr.reshape(-1, 1) * inv_freq, pc.reshape(-1, 1) * inv_freq], dim=-1)
             ang = torch.cat([ang, ang], dim=-1).float()  # [h*w, Dh]: dim d pairs with d + Dh/2
-            self._cache[key] = (ang.cos().to(device, dtype), ang.sin().to(device, dtype))
-        return self._cache[key]
+            return ang.cos().to(device, dtype), ang.sin().to(device, dtype)
 
 
 def apply_rope(x: Tensor, cos: Tensor, sin: Tensor, num_views: int) -> Tensor:

@@ -1,6 +1,6 @@
 """A small synchronous client for `deco serve`: numpy, websockets and msgpack only (no torch).
 
-    with PolicyClient("127.0.0.1", 8000) as client:
+    with PolicyClient("127.0.0.1", 8000, api_key=None) as client:
         print(client.metadata["action_shape"])
         chunk = client.infer(obs)["actions"]  # (T, A) float32
         client.reset()                        # at the start of an episode
@@ -49,10 +49,14 @@ class PolicyClient:
         open_timeout: float = 10.0,
         timeout: float | None = None,
         max_reply_bytes: int = 64 * 2**20,
+        api_key: str | None = None,
     ) -> None:
         self.uri = host if host.startswith(("ws://", "wss://")) else f"ws://{host}:{port}"
         self.timeout = timeout
-        self._ws = open_connection(self.uri, max_size=max_reply_bytes, open_timeout=open_timeout)
+        headers = {"Authorization": f"Api-Key {api_key}"} if api_key else None  # as openpi_client sends it
+        self._ws = open_connection(
+            self.uri, max_size=max_reply_bytes, open_timeout=open_timeout, additional_headers=headers
+        )
         self.metadata: dict[str, Any] = self._receive()
 
     def _receive(self) -> Any:

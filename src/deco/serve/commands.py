@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 
 
@@ -12,8 +14,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="serve a checkpoint to robots over websockets (openpi-client compatible)",
         description=(
             "Serve a checkpoint over websockets with msgpack-numpy frames, as openpi's policy server does: "
-            "a metadata frame on connect, one action chunk per observation, GET /healthz. Binds to "
-            "127.0.0.1 unless --host says otherwise (the protocol has no authentication)."
+            "a metadata frame on connect (ws://HOST:PORT/), one action chunk per observation, GET /healthz. "
+            "Binds to 127.0.0.1 unless --host says otherwise; set an API key (DECO_API_KEY) before serving "
+            "on a network. Browser origins are refused unless --allow-origin lets one in."
         ),
     )
     p.add_argument(
@@ -29,7 +32,38 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--max-message-mb",
         type=float,
         default=32.0,
-        help="largest observation message accepted, in MiB; bigger ones get an error frame (default 32)",
+        help="largest observation message accepted, in MiB; a bigger one closes its connection with code "
+        "1009 (default 32)",
+    )
+    p.add_argument(
+        "--api-key",
+        default=os.environ.get("DECO_API_KEY"),
+        help="require the header 'Authorization: Api-Key KEY' (openpi-client's api_key=...); default: "
+        "the DECO_API_KEY environment variable, else no key",
+    )
+    p.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="let in requests from this browser origin, e.g. http://localhost:3000 (repeatable); "
+        "requests with any other Origin header are refused",
+    )
+    p.add_argument("--max-connections", type=int, default=16, help="clients served at once (default 16)")
+    p.add_argument(
+        "--idle-timeout",
+        type=float,
+        default=600.0,
+        help="close a connection that completes no message for this many seconds; 0 = never (default 600)",
+    )
+    p.add_argument(
+        "--max-batch", type=int, default=16, help="requests of different clients sampled in one forward"
+    )
+    p.add_argument(
+        "--batch-wait-ms",
+        type=float,
+        default=5.0,
+        help="longest wait for other clients' requests before a forward (default 5; 0 = no wait)",
     )
     p.add_argument("--seed", type=int, default=None, help="seed every connection's sampling stream")
     p.add_argument(
@@ -52,15 +86,36 @@ def _serve(args: argparse.Namespace) -> int:
     import logging
 
     from deco.checkpoint import CheckpointError
-    from deco.runtime import Policy
+    from deco.runtime import PolicyRuntime
     from deco.serve.server import PolicyServer
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    if args.max_message_mb <= 0:
-        print(f"deco serve: --max-message-mb must be positive, got {args.max_message_mb}", file=sys.stderr)
+    if not (math.isfinite(args.max_message_mb) and 0 < args.max_message_mb <= 2048):
+        print(
+            f"deco serve: --max-message-mb must be in (0, 2048], got {args.max_message_mb}", file=sys.stderr
+        )
+        return 2
+    if not math.isfinite(args.idle_timeout) or args.idle_timeout < 0:
+        print(f"deco serve: --idle-timeout must be >= 0 seconds, got {args.idle_timeout}", file=sys.stderr)
         return 2
     try:
-        policy = Policy.from_checkpoint(
+        server_options = dict(
+            host=args.host,
+            port=args.port,
+            max_message_bytes=max(1, int(args.max_message_mb * 2**20)),
+            max_connections=args.max_connections,
+            idle_timeout=args.idle_timeout or None,
+            api_key=args.api_key or None,
+            allowed_origins=args.allow_origin,
+            max_batch=args.max_batch,
+            batch_wait_ms=args.batch_wait_ms,
+        )
+        PolicyServer.check_options(**server_options)
+    except ValueError as err:
+        print(f"deco serve: {err}", file=sys.stderr)
+        return 2
+    try:
+        policy = PolicyRuntime.from_checkpoint(
             args.checkpoint,
             args.adapter,
             device=args.device,
@@ -69,13 +124,11 @@ def _serve(args: argparse.Namespace) -> int:
             temporal_ensemble_coeff=args.temporal_ensemble_coeff,
             seed=args.seed,
         )
-    except (CheckpointError, ValueError, KeyError, FileNotFoundError, RuntimeError) as err:
+    except (CheckpointError, ValueError, KeyError, TypeError, OSError, RuntimeError) as err:
         # RuntimeError: torch refusing the device (no CUDA driver, unknown device string)
         print(f"deco serve: cannot load {args.checkpoint} on {args.device}: {err}", file=sys.stderr)
         return 2
-    server = PolicyServer(
-        policy, host=args.host, port=args.port, max_message_bytes=int(args.max_message_mb * 2**20)
-    )
+    server = PolicyServer(policy, **server_options)
     try:
         server.run()
     except OSError as err:  # typically the port is already taken

@@ -1,25 +1,39 @@
-"""The robot-facing policy server: openpi's websocket protocol in front of a deco Policy.
+"""The robot-facing policy server: openpi's websocket protocol in front of a deco PolicyRuntime.
 
 On connect the server sends the policy's metadata; then each binary msgpack observation is answered
 with {"actions": (T, A) float32, "server_timing": {...}} (see deco.serve.wire for the frames and the
 control keys). Bad input of any kind is answered with a text error frame and the connection stays
-usable (openpi's own server sends a traceback and closes the connection instead). Every connection
-gets its own Policy session (queue, ensemble, seeded stream) over one shared network; inference runs
-in a thread pool so that the event loop keeps answering health checks (`GET /healthz`), pings and
-other clients while a chunk is sampled.
+usable (openpi's own server sends a traceback and closes the connection instead); a chunk with NaN or
+inf is never sent (error frame NonFiniteAction). Every connection gets its own PolicyRuntime session
+(queue, ensemble, seeded stream) over one shared network.
 
-Message sizes: a message over `max_message_bytes` is answered with an error frame; one over
-`_HARD_LIMIT_FACTOR` times that is refused by the websocket layer (close code 1009), since nothing can be
-answered without first buffering it.
+Nothing heavy runs on the event loop, so it keeps answering health checks, pings and other clients:
+frames are decoded, checked and prepared (images fitted) on a small thread pool, and chunks are sampled
+on the inference thread of deco.serve.batching, which puts requests that arrive together from several
+clients through one forward.
+
+Paths: `ws://HOST:PORT/` is the websocket (what openpi's client opens), `GET /healthz` answers "OK";
+anything else is 404. Access: with an API key, a websocket handshake must carry the header
+`Authorization: Api-Key <key>` (as openpi_client's WebsocketClientPolicy(api_key=...) sends it), else
+401. A request with an `Origin` header (what a browser adds to a page's requests) is refused with 403
+unless that origin is allowed, so a web page open on the robot's computer cannot query the policy.
+
+Resources are bounded: a message over `max_message_bytes` closes that connection (code 1009) as soon as
+its header says so; at most `max_connections` clients (503 beyond), each with at most two frames
+buffered, so the server holds at most about max_connections x 2 x max_message_bytes of client data; a
+connection that completes no message for `idle_timeout` seconds (a silent or stalled client) is closed.
 """
 
 from __future__ import annotations
 
 import asyncio
+import hmac
 import http
 import logging
+import math
 import threading
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -28,45 +42,96 @@ from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from deco.runtime import ObservationError, Policy
+from deco.runtime import NonFiniteActionError, ObservationError, PolicyRuntime, check_actions
 from deco.serve import wire
+from deco.serve.batching import Batcher
 
 log = logging.getLogger("deco.serve")
 
 DEFAULT_MAX_MESSAGE_BYTES = 32 * 2**20  # two 1080p frames plus taxels fit with room to spare
-_HARD_LIMIT_FACTOR = 4
+MAX_MESSAGE_BYTES = 2**31  # 2 GiB: above this a "limit" protects nothing
+WS_PATH = "/"
 HEALTH_PATH = "/healthz"
+_FRAMES_BUFFERED = 2  # per connection: websockets stops reading the socket beyond this
+_PREPARE_WORKERS = 4  # threads decoding and fitting images (PIL and numpy release the GIL)
 
 
 class PolicyServer:
-    """Serve one Policy to any number of websocket clients.
+    """Serve one PolicyRuntime to any number of websocket clients (up to `max_connections`).
 
     `port=0` picks a free port; read it from `.port` once started. Binds to 127.0.0.1 unless told
-    otherwise: the protocol has no authentication.
+    otherwise. `api_key` (None: no key) and `allowed_origins` (browser origins let in, e.g.
+    "http://localhost:3000") guard access; see the module docstring.
     """
 
     def __init__(
         self,
-        policy: Policy,
+        policy: PolicyRuntime,
         *,
         host: str = "127.0.0.1",
         port: int = 8000,
         max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-        inference_workers: int = 1,
+        max_connections: int = 16,
+        idle_timeout: float | None = 600.0,
+        api_key: str | None = None,
+        allowed_origins: Sequence[str] = (),
+        max_batch: int = 16,
+        batch_wait_ms: float = 5.0,
     ) -> None:
-        if max_message_bytes < 1:
-            raise ValueError(f"max_message_bytes must be >= 1, got {max_message_bytes}")
-        if inference_workers < 1:
-            raise ValueError(f"inference_workers must be >= 1, got {inference_workers}")
+        self.check_options(
+            max_message_bytes=max_message_bytes,
+            max_connections=max_connections,
+            idle_timeout=idle_timeout,
+            api_key=api_key,
+            max_batch=max_batch,
+            batch_wait_ms=batch_wait_ms,
+        )
         self.policy = policy
         self.host = host
         self.requested_port = port
         self.max_message_bytes = max_message_bytes
-        self.inference_workers = inference_workers
-        self.metadata = {**policy.metadata, "max_message_bytes": max_message_bytes}
+        self.max_connections = max_connections
+        self.idle_timeout = idle_timeout
+        self.api_key = api_key
+        self.allowed_origins = frozenset(o.rstrip("/") for o in allowed_origins)
+        self.max_batch = max_batch
+        self.batch_wait_ms = batch_wait_ms
+        self.metadata = {**policy.metadata, "max_message_bytes": max_message_bytes, "max_batch": max_batch}
         self._metadata_frame = wire.packb(self.metadata)
-        self._executor: ThreadPoolExecutor | None = None
+        self._prepare: ThreadPoolExecutor | None = None
+        self._batcher: Batcher | None = None
         self._server: Server | None = None
+        self._connections = 0  # open websocket sessions (touched on the event loop only)
+        self._in_progress = 0  # requests received and not yet answered
+
+    @staticmethod
+    def check_options(
+        *,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+        max_connections: int = 16,
+        idle_timeout: float | None = 600.0,
+        api_key: str | None = None,
+        max_batch: int = 16,
+        batch_wait_ms: float = 5.0,
+        **_: Any,
+    ) -> None:
+        """ValueError naming the first option out of range (`deco serve` checks before loading)."""
+        if isinstance(max_message_bytes, bool) or not isinstance(max_message_bytes, int):
+            raise ValueError(f"max_message_bytes must be an int, got {type(max_message_bytes).__name__}")
+        if not 1 <= max_message_bytes <= MAX_MESSAGE_BYTES:
+            raise ValueError(
+                f"max_message_bytes must be in [1, {MAX_MESSAGE_BYTES}], got {max_message_bytes}"
+            )
+        if max_connections < 1:
+            raise ValueError(f"max_connections must be >= 1, got {max_connections}")
+        if idle_timeout is not None and not (math.isfinite(idle_timeout) and idle_timeout > 0):
+            raise ValueError(f"idle_timeout must be a positive number of seconds or None, got {idle_timeout}")
+        if api_key is not None and (not api_key or api_key != api_key.strip() or not api_key.isprintable()):
+            raise ValueError("api_key must be a non-empty printable string without surrounding spaces")
+        if not 0 <= batch_wait_ms <= 1000:
+            raise ValueError(f"batch_wait_ms must be in [0, 1000], got {batch_wait_ms}")
+        if max_batch < 1:
+            raise ValueError(f"max_batch must be >= 1, got {max_batch}")
 
     @property
     def port(self) -> int:
@@ -77,19 +142,31 @@ class PolicyServer:
     # ---- lifecycle ----------------------------------------------------------------------------------
     async def start(self) -> None:
         """Bind and start accepting connections (returns once listening)."""
-        # One worker by default: on a CPU, chunks computed side by side only share the same cores.
-        self._executor = ThreadPoolExecutor(self.inference_workers, thread_name_prefix="deco-infer")
+        self._prepare = ThreadPoolExecutor(_PREPARE_WORKERS, thread_name_prefix="deco-prepare")
+        self._batcher = Batcher(
+            self.policy,
+            max_batch=self.max_batch,
+            max_wait_s=self.batch_wait_ms / 1e3,
+            in_progress=lambda: self._in_progress,
+        )
         self._server = await serve(
             self._handle,
             self.host,
             self.requested_port,
             compression=None,  # camera frames do not deflate well, and inflating costs the loop
-            max_size=self.max_message_bytes * _HARD_LIMIT_FACTOR,
+            max_size=self.max_message_bytes,
+            max_queue=_FRAMES_BUFFERED,
             process_request=self._process_request,
         )
         if self.host not in ("127.0.0.1", "localhost", "::1"):
-            log.warning("listening on %s: anyone who can reach this address can query the policy", self.host)
-        log.info("serving %s on ws://%s:%d", self.metadata.get("preset") or "policy", self.host, self.port)
+            log.warning(
+                "listening on %s: anyone who can reach this address can query the policy%s",
+                self.host,
+                "" if self.api_key else " (no API key set)",
+            )
+        adapter = self.metadata.get("adapter_sha256")
+        what = (self.metadata.get("preset") or "policy") + (f" + adapter {adapter[:12]}" if adapter else "")
+        log.info("serving %s on ws://%s:%d", what, self.host, self.port)
 
     async def serve_forever(self) -> None:
         assert self._server is not None, "call start() first"
@@ -99,8 +176,10 @@ class PolicyServer:
         if self._server is not None:
             self._server.close()
             await self._server.wait_closed()
-        if self._executor is not None:
-            self._executor.shutdown(wait=True)
+        if self._batcher is not None:
+            self._batcher.close()
+        if self._prepare is not None:
+            self._prepare.shutdown(wait=True)
 
     def run(self) -> None:
         """Serve until interrupted (Ctrl-C): the blocking entry point of `deco serve`."""
@@ -123,38 +202,83 @@ class PolicyServer:
 
     # ---- HTTP ---------------------------------------------------------------------------------------
     def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
-        if request.path.split("?", 1)[0] == HEALTH_PATH:
+        path = request.path.split("?", 1)[0]
+        origins = request.headers.get_all("Origin")
+        refused = [o for o in origins if o.rstrip("/") not in self.allowed_origins]
+        if refused:
+            log.info("refused a request from origin %r", refused[0])
+            return connection.respond(
+                http.HTTPStatus.FORBIDDEN,
+                f"origin {refused[0]!r} is not allowed (browsers may not reach the policy; "
+                "deco serve --allow-origin ORIGIN lets one in)\n",
+            )
+        if path == HEALTH_PATH:
             return connection.respond(http.HTTPStatus.OK, "OK\n")
+        if path != WS_PATH:
+            return connection.respond(
+                http.HTTPStatus.NOT_FOUND, f"not found: this server serves {WS_PATH} and {HEALTH_PATH}\n"
+            )
+        if self.api_key is not None and not _key_matches(
+            request.headers.get_all("Authorization"), self.api_key
+        ):
+            log.info("refused a connection without the API key from %s", connection.remote_address)
+            return connection.respond(
+                http.HTTPStatus.UNAUTHORIZED, "this server needs the header 'Authorization: Api-Key <key>'\n"
+            )
+        if self._connections >= self.max_connections:
+            return connection.respond(
+                http.HTTPStatus.SERVICE_UNAVAILABLE,
+                f"this server already has {self.max_connections} clients (deco serve --max-connections)\n",
+            )
         return None  # go on with the websocket handshake
 
     # ---- websocket ----------------------------------------------------------------------------------
     async def _handle(self, ws: ServerConnection) -> None:
+        if self._connections >= self.max_connections:  # handshakes that raced past _process_request
+            await ws.close(1013, "too many clients; try again later")
+            return
+        self._connections += 1
         session = self.policy.session()
         peer = ws.remote_address
         log.info("client %s connected", peer)
         try:
             await ws.send(self._metadata_frame)
             prev_total_ms: float | None = None
-            async for message in ws:
+            while True:
+                try:
+                    async with asyncio.timeout(self.idle_timeout):
+                        message = await ws.recv()
+                except TimeoutError:
+                    log.info("closing client %s: no complete message in %g s", peer, self.idle_timeout)
+                    await ws.close(1001, f"idle for {self.idle_timeout:g} s")
+                    return
                 start = time.perf_counter()
-                await ws.send(await self._reply(session, message, prev_total_ms))
+                self._in_progress += 1
+                try:
+                    reply = await self._reply(session, message, prev_total_ms)
+                except Exception as err:  # a bug here must cost one error frame, not the connection
+                    log.exception("request failed")
+                    reply = _error("InternalError", f"{type(err).__name__}: {err}")
+                finally:
+                    self._in_progress -= 1
+                await ws.send(reply)
                 prev_total_ms = (time.perf_counter() - start) * 1e3
         except ConnectionClosed:
             pass
         finally:
+            self._connections -= 1
             log.info("client %s disconnected", peer)
 
-    async def _reply(self, session: Policy, message: str | bytes, prev_total_ms: float | None) -> str | bytes:
+    async def _reply(
+        self, session: PolicyRuntime, message: str | bytes, prev_total_ms: float | None
+    ) -> str | bytes:
+        """The frame that answers one message on one connection (never raises for bad input)."""
+        assert self._prepare is not None and self._batcher is not None, "call start() first"
         if isinstance(message, str):
             return _error("BadMessage", "expected a binary msgpack frame, got a text frame")
-        if len(message) > self.max_message_bytes:
-            return _error(
-                "MessageTooLarge",
-                f"message of {len(message)} bytes is over this server's limit of {self.max_message_bytes} "
-                "bytes (deco serve --max-message-mb)",
-            )
+        loop = asyncio.get_running_loop()
         try:
-            request = wire.unpackb(message)
+            request = await loop.run_in_executor(self._prepare, wire.unpackb, message)
         except wire.WireError as err:
             return _error("BadMessage", str(err))
         if not isinstance(request, dict):
@@ -162,49 +286,61 @@ class PolicyServer:
 
         reset, mode = request.pop(wire.RESET_KEY, False), request.pop(wire.MODE_KEY, "chunk")
         if not isinstance(reset, bool):
-            return _error("BadMessage", f"'reset' must be true or false, got {reset!r}")
-        if mode not in wire.MODES:
-            return _error("BadMessage", f"'mode' must be one of {list(wire.MODES)}, got {mode!r}")
+            return _error("BadMessage", f"'reset' must be true or false, got {_show(reset)}")
+        if not isinstance(mode, str) or mode not in wire.MODES:
+            return _error("BadMessage", f"'mode' must be one of {list(wire.MODES)}, got {_show(mode)}")
         if not request:
             if reset:
                 session.reset()
                 return wire.packb({"reset": True})
             return _error("BadMessage", "empty request: send an observation, or {'reset': true}")
-        try:
-            session.check_observation(request)  # cheap; a bad request does not wait for the pool
-        except ObservationError as err:
-            return _error("ObservationError", str(err))
+        sample = mode == "chunk" or reset or session.needs_chunk()
         if reset:
-            session.reset()
-
-        queued = time.perf_counter()
-
-        def infer() -> tuple[np.ndarray, float, float]:
-            begin = time.perf_counter()
-            out = (
-                session.predict_action_chunk(request)
-                if mode == "chunk"
-                else session.select_action(request)[None]
-            )
-            return out, begin, time.perf_counter()
-
-        try:
-            actions, begin, end = await asyncio.get_running_loop().run_in_executor(self._executor, infer)
+            session.reset()  # first: a new episode's observation history starts with this frame
+        try:  # checked (and prepared when a chunk is sampled) off the loop; a bad request never queues
+            batch = await loop.run_in_executor(self._prepare, session.observe, request, sample)
         except ObservationError as err:
             return _error("ObservationError", str(err))
-        except Exception as err:  # the policy failed on input that passed the checks: report, keep serving
-            log.exception("inference failed")
-            return _error("InferenceError", f"{type(err).__name__}: {err}")
-        timing = {"infer_ms": (end - begin) * 1e3, "queue_ms": (begin - queued) * 1e3}
+
+        reply: dict[str, Any] = {}
+        chunk = None
+        if sample:
+            queued = time.perf_counter()
+            try:
+                done = await asyncio.wrap_future(self._batcher.submit(batch, session.draw_noise()))
+                chunk = check_actions(done.chunk)
+            except NonFiniteActionError as err:
+                return _error("NonFiniteAction", str(err))
+            except (
+                Exception
+            ) as err:  # the policy failed on input that passed the checks: report, keep serving
+                return _error("InferenceError", f"{type(err).__name__}: {err}")
+            timing: dict[str, float] = {
+                "infer_ms": (done.end - done.begin) * 1e3,
+                "queue_ms": (done.begin - queued) * 1e3,
+                "batch_size": done.batch_size,
+            }
+        else:
+            timing = {"infer_ms": 0.0, "queue_ms": 0.0, "batch_size": 0}
         if prev_total_ms is not None:
             timing["prev_total_ms"] = prev_total_ms
-        reply: dict[str, Any] = {
-            "actions": np.ascontiguousarray(actions, dtype=np.float32),
-            "server_timing": timing,
-        }
+        actions = chunk if mode == "chunk" else session.take_action(chunk)[None]
+        reply["actions"] = np.ascontiguousarray(actions, dtype=np.float32)
+        reply["server_timing"] = timing
         if reset:
             reply["reset"] = True
         return wire.packb(reply)
+
+
+def _key_matches(headers: list[str], key: str) -> bool:
+    want = f"Api-Key {key}".encode()
+    return len(headers) == 1 and hmac.compare_digest(headers[0].strip().encode(), want)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        return f"an array of {value.dtype}, shape {list(value.shape)}"
+    return f"{value!r:.80}"
 
 
 def _error(kind: str, message: str) -> str:

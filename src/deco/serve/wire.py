@@ -13,14 +13,17 @@ Control keys (popped before the observation is checked):
     "reset": true     reset this connection's action state first (queue, ensemble, seeded stream); a
                       message with only this key is answered {"reset": true}
     "mode": "chunk"   reply {"actions": (T, A) float32, "server_timing": {...}} (the default); the timing
-                      has infer_ms (in the policy), queue_ms (waiting for the inference thread) and
-                      prev_total_ms (the previous request, receive to send), as openpi's server reports
+                      has infer_ms (the forward), queue_ms (waiting for the inference thread),
+                      prev_total_ms (the previous request, receive to send), as openpi's server reports,
+                      and batch_size (requests of all clients in that forward; 0 when no chunk was sampled)
     "mode": "action"  reply {"actions": (1, A)}: one `select_action` step of this connection's queue
 
 Arrays are maps {b"__ndarray__": True, b"data": bytes, b"dtype": "<f4", b"shape": [...]} and numpy scalars
 {b"__npgeneric__": True, b"data": value, b"dtype": "<i8"}, exactly as `openpi_client.msgpack_numpy`
 writes them. Decoding is stricter than openpi's: only bool/int/uint/float dtypes, a shape that matches
-the byte count, and no msgpack extension types or timestamps. Nothing is ever unpickled.
+the byte count, no msgpack extension types or timestamps, and a bounded number of values (maps of at
+most 1024 keys, lists of at most 65536 items, 2**17 values in all): send arrays as numpy arrays. Its
+cost is bounded by the frame's size, never by Python work per value. Nothing is ever unpickled.
 """
 
 from __future__ import annotations
@@ -39,6 +42,9 @@ MODES = ("chunk", "action")
 
 _DTYPE = re.compile(r"^[<>|=]?[biuf][1248]$")  # bool, signed/unsigned int, float; no objects or structs
 _MAX_DEPTH = 32  # nesting of maps/lists; observations are flat
+_MAX_MAP_LEN = 1024  # keys of one map
+_MAX_ARRAY_LEN = 2**16  # items of one list (a plain list of taxels fits; an image does not)
+_MAX_VALUES = 2**17  # keys, values and items of the whole message
 
 
 class WireError(ValueError):
@@ -97,8 +103,9 @@ def _unpack_numpy(obj: dict) -> Any:
         if isinstance(value, (list, dict, str, bytes)) or value is None:
             raise WireError(f"numpy scalar data must be a number, got {type(value).__name__}")
         try:
-            return dtype.type(value)
-        except (OverflowError, ValueError, TypeError) as err:
+            with np.errstate(over="raise", invalid="raise"):
+                return dtype.type(value)
+        except (OverflowError, ValueError, TypeError, FloatingPointError) as err:
             raise WireError(f"numpy scalar {value!r} does not fit dtype {dtype.str}: {err}") from None
     return obj
 
@@ -106,19 +113,25 @@ def _unpack_numpy(obj: dict) -> Any:
 _PLAIN = (str, bytes, int, float, bool, type(None), np.ndarray, np.generic)
 
 
-def _check_tree(obj: Any, depth: int = 0) -> None:
+def _check_tree(obj: Any) -> None:
     # msgpack turns timestamps into Timestamp objects without calling ext_hook: refuse anything unplain.
-    if depth > _MAX_DEPTH:
-        raise WireError(f"message nested deeper than {_MAX_DEPTH} levels")
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            _check_tree(k, depth + 1)
-            _check_tree(v, depth + 1)
-    elif isinstance(obj, list):
-        for v in obj:
-            _check_tree(v, depth + 1)
-    elif not isinstance(obj, _PLAIN):
-        raise WireError(f"msgpack value of type {type(obj).__name__} is not accepted")
+    # The budget is spent before any per-item Python work, and types are gathered at C speed.
+    budget = _MAX_VALUES
+    stack: list[tuple[Any, int]] = [(obj, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > _MAX_DEPTH:
+            raise WireError(f"message nested deeper than {_MAX_DEPTH} levels")
+        items = [*node.keys(), *node.values()] if isinstance(node, dict) else node
+        budget -= len(items)
+        if budget < 0:
+            raise WireError(
+                f"message has more than {_MAX_VALUES} values in maps and lists; send arrays as numpy arrays"
+            )
+        for kind in set(map(type, items)):
+            if kind is not dict and kind is not list and not issubclass(kind, _PLAIN):
+                raise WireError(f"msgpack value of type {kind.__name__} is not accepted")
+        stack.extend((v, depth + 1) for v in items if type(v) is dict or type(v) is list)
 
 
 def unpackb(data: bytes) -> Any:
@@ -126,12 +139,19 @@ def unpackb(data: bytes) -> Any:
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise WireError(f"expected a binary frame, got {type(data).__name__}")
     try:
-        obj = msgpack.unpackb(bytes(data), object_hook=_unpack_numpy, ext_hook=_refuse_ext, raw=False)
+        obj = msgpack.unpackb(
+            bytes(data),
+            object_hook=_unpack_numpy,
+            ext_hook=_refuse_ext,
+            raw=False,
+            max_map_len=_MAX_MAP_LEN,
+            max_array_len=_MAX_ARRAY_LEN,
+        )
     except WireError:
         raise
     except Exception as err:  # msgpack raises ValueError subclasses, TypeError, StackError, ...
         raise WireError(f"frame is not valid msgpack ({type(err).__name__}: {err})") from None
-    _check_tree(obj)
+    _check_tree([obj])
     return obj
 
 

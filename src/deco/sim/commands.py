@@ -11,7 +11,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     verbs = sim.add_subparsers(dest="sim_verb", metavar="SIM_VERB", required=True)
 
     p = verbs.add_parser("expert", help="run a task's scripted expert and print its success rate")
-    p.add_argument("--task", required=True, help="task name (pick_place, lid_press)")
+    p.add_argument("--task", required=True, help="task name (pick_place, lid_press, plug_insert)")
+    p.add_argument(
+        "--blind",
+        action="store_true",
+        help="the touch-blind expert: sweep the open-loop stand-ins for its touch decisions on seeds "
+        "from 1000000 (disjoint from the evaluation seeds), print the sweep, evaluate the best",
+    )
+    p.add_argument("--sweep-episodes", type=int, default=20, help="episodes per combination in the sweep")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
     p.add_argument("--render", action="store_true", help="render the cameras too (slower; same physics)")
@@ -24,7 +31,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_expert)
 
     p = verbs.add_parser("record", help="record successful expert demonstrations")
-    p.add_argument("--task", required=True, help="task name (pick_place, lid_press)")
+    p.add_argument("--task", required=True, help="task name (pick_place, lid_press, plug_insert)")
     p.add_argument("--episodes", type=int, required=True, help="number of successful episodes to keep")
     p.add_argument("--out", required=True, help="output folder (DECO-50 layout) or LeRobot dataset root")
     p.add_argument("--format", choices=("deco50", "lerobot"), default="deco50")
@@ -35,11 +42,29 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _expert(args: argparse.Namespace) -> int:
+    import functools
+
     from deco.eval.report import summarize, write_report
     from deco.eval.rollout import expert_factory, run_episodes
 
+    factory, policy, extra = expert_factory, "scripted expert", {}
+    if args.blind:
+        from deco.sim.experts.blind import SWEEP_SEED, blind_expert, sweep_blind
+
+        if args.seed + args.episodes > SWEEP_SEED:
+            raise SystemExit(f"evaluation seeds must stay below the sweep's seeds ({SWEEP_SEED}+)")
+        sweep = sweep_blind(
+            args.task,
+            args.sweep_episodes,
+            progress=lambda params, ok: print(f"  sweep {params}: {ok}/{args.sweep_episodes}", flush=True),
+        )
+        print(sweep.table())
+        factory = functools.partial(blind_expert, params=sweep.best)
+        policy, extra = "touch-blind scripted expert", {"blind": sweep.to_json()}
+        print(f"touch-blind expert {sweep.best or '(the expert itself)'} on seeds {args.seed}+:")
+
     results = run_episodes(
-        expert_factory,
+        factory,
         args.task,
         args.episodes,
         args.seed,
@@ -50,9 +75,7 @@ def _expert(args: argparse.Namespace) -> int:
     )
     summary = summarize(results, args.task)
     if args.out:
-        write_report(
-            results, args.out, task=args.task, extra={"policy": "scripted expert", "seed": args.seed}
-        )
+        write_report(results, args.out, task=args.task, extra={"policy": policy, "seed": args.seed, **extra})
     print(summary["table"])
     return 0
 

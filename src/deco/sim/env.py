@@ -3,7 +3,11 @@
     obs = {"observation.images.left": uint8 [H, W, 3], "observation.images.right": uint8 [H, W, 3],
            "observation.state": float32 [28], "observation.tactile.left": float32 [1062],
            "observation.tactile.right": float32 [1062], "task_index": int}
-    info = {"success": bool, "stage": int, "stages": tuple[str, ...], "failure": str | None, "step": int}
+    info = {"success": bool, "stage": int, "stages": tuple[str, ...], "failure": str | None, "step": int,
+            "stages_reached": list[bool]}
+
+`stage` counts completed stages cumulatively (the furthest stage held so far); `stages_reached[i]` says
+whether stage i's own condition held at any step, whatever happened to the stages before it.
 
 Actions are 28-D joint-position targets in `deco.constants.JOINT_NAMES` order, clipped to the joint
 ranges, held for one 30 Hz control step (several physics substeps). Rendering is offscreen; on Linux
@@ -86,6 +90,7 @@ class DecoSimEnv:
         self._rng = np.random.default_rng(seed)
         self.steps = 0
         self.stage = 0
+        self._reached = [False] * len(self.stages)
         self._needs_reset = True
 
     # ---- gymnasium-style API ----------------------------------------------------------------------
@@ -104,8 +109,10 @@ class DecoSimEnv:
             mujoco.mj_step(m, d)
         self.steps = 0
         self.stage = 0
+        self._reached = [False] * len(self.stages)
         self._needs_reset = False
         status = self.task.evaluate(m, d)
+        self._note_stages(status)
         return self._observe(), self._info(status, truncated=False)
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
@@ -127,6 +134,7 @@ class DecoSimEnv:
         self.steps += 1
         status = self.task.evaluate(m, d)
         self.stage = max(self.stage, status.stage)
+        self._note_stages(status)
         terminated = status.success or status.failure is not None
         truncated = not terminated and self.steps >= self.max_steps
         self._needs_reset = terminated or truncated
@@ -167,6 +175,14 @@ class DecoSimEnv:
         obs[TASK_INDEX] = int(self.task.task_index)
         return obs
 
+    def _note_stages(self, status) -> None:
+        conditions = status.conditions or tuple(status.stage > i for i in range(len(self.stages)))
+        if len(conditions) != len(self.stages):
+            raise ValueError(
+                f"task {self.task.name!r} reported {len(conditions)} stage conditions for stages {self.stages}"
+            )
+        self._reached = [r or bool(c) for r, c in zip(self._reached, conditions)]
+
     def _info(self, status, truncated: bool) -> dict:
         failure = status.failure or ("timeout" if truncated and not status.success else None)
         return {
@@ -175,6 +191,7 @@ class DecoSimEnv:
             "stages": self.stages,
             "failure": failure,
             "step": self.steps,
+            "stages_reached": list(self._reached),
         }
 
     def _couple_fingers(self) -> None:

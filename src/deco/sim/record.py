@@ -18,7 +18,7 @@ from deco.constants import CAMERAS, FPS, OBS_STATE, TACTILE_SENSORS, image_key, 
 
 if TYPE_CHECKING:
     from deco.sim.env import DecoSimEnv
-    from deco.sim.expert import ScriptedExpert
+    from deco.sim.experts import ScriptedExpert
 
 log = logging.getLogger(__name__)
 Format = Literal["deco50", "lerobot"]
@@ -95,7 +95,9 @@ def record_demos(
         raise FileExistsError(f"{out} already holds episodes (pass overwrite=True to replace them)")
     max_attempts = max_attempts or 2 * episodes + 10
     env = DecoSimEnv(task, image_size=image_size, render=True)
-    expert = env.task.make_expert(env)
+    from deco.sim.experts import make_expert
+
+    expert = make_expert(env)
     writer = None
     if fmt == "lerobot":
         from deco.data.lerobot import LeRobotWriter

@@ -41,7 +41,6 @@ def build_spec(args: argparse.Namespace):
 
     from deco.checkpoint import read_json
     from deco.config import (
-        ModelConfig,
         TrainConfig,
         get_preset,
         model_config_from_dict,
@@ -64,7 +63,7 @@ def build_spec(args: argparse.Namespace):
         preset, model, train, data = p.name, p.model, p.train, args.data
         steps, init_from = args.steps, args.init_from
         out = Path(args.out or f"runs/{p.name}")
-    model_fields = {f.name for f in dataclasses.fields(ModelConfig)}
+    model_fields = {f.name for f in dataclasses.fields(model)}  # DECO's ModelConfig or a baseline's
     train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
     m_sets = [s for s in args.set if s.partition("=")[0] in model_fields]
     t_sets = [s for s in args.set if s.partition("=")[0] not in model_fields]

@@ -21,6 +21,7 @@ from typing import Any
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
+from deco.baselines.policies import build_network, make_policy
 from deco.checkpoint import (
     load_model,
     read_checkpoint_config,
@@ -32,8 +33,7 @@ from deco.checkpoint import (
 from deco.config import ModelConfig, TrainConfig, to_dict
 from deco.constants import ACTION, ACTION_IS_PAD, tactile_key
 from deco.flow import sample_time
-from deco.model import DECO, count_parameters, is_plugin_parameter, mark_trainable
-from deco.policy import DecoPolicy
+from deco.model import count_parameters, is_plugin_parameter, mark_trainable
 from deco.train.distributed import World, any_flag, barrier, broadcast_object, init_world, shutdown
 from deco.train.logger import RunLogger
 from deco.train.optim import EMA, IndexBatches, StepBatches, make_optimizer, make_scheduler
@@ -58,6 +58,21 @@ class RunSpec:
     progress: bool = True  # show a progress bar
 
 
+def seed_everything(seed: int) -> None:
+    """Seed torch, numpy and Python's `random` (all three are saved in and restored from checkpoints)."""
+    import random
+
+    import numpy as np
+
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+
+def _loader_seed(seed: int, rank: int, epoch: int) -> int:
+    return (seed * 1_000_003 + rank * 7_919 + epoch) % 2**63
+
+
 def _noise_for_step(seed: int, step: int, global_batch: int, chunk: int, action_dim: int, dist: str):
     g = torch.Generator().manual_seed(seed * 7919 + step)
     noise = torch.randn(global_batch, chunk, action_dim, generator=g)
@@ -71,7 +86,7 @@ class Trainer:
         self.cfg = spec.train
         self.out = spec.out
         self.ckpt_dir = self.out / "checkpoints"
-        torch.manual_seed(self.cfg.seed + self.world.rank)
+        seed_everything(self.cfg.seed + self.world.rank)
         self._stop = False
 
     # ---- set-up -------------------------------------------------------------------------------------
@@ -100,7 +115,7 @@ class Trainer:
                 f"the preset needs {mcfg.tactile_sensors} tactile sensors, the dataset has {list(src.tactile_sensors)}"
             )
         self.train_eps, self.val_eps = split_episodes(src.num_episodes, cfg.val_fraction, seed=cfg.seed + 42)
-        kw = dict(image_size=mcfg.image_size, resize=cfg.resize, seed=cfg.seed)
+        kw = dict(image_size=mcfg.image_size, resize=cfg.resize, seed=cfg.seed, obs_horizon=mcfg.obs_horizon)
         self.train_set = ChunkDataset(src, self.train_eps, mcfg.chunk_size, augment=cfg.augment, **kw)
         self.val_set = (
             ChunkDataset(src, self.val_eps, mcfg.chunk_size, augment=False, **kw) if self.val_eps else None
@@ -117,7 +132,7 @@ class Trainer:
     def _model(self) -> None:
         spec, mcfg = self.spec, self.spec.model
         self.base_hash: str | None = None
-        model = DECO(mcfg)
+        model = build_network(mcfg)  # DECO, DP or ACT (the config's `policy`)
         if spec.init_from:
             base, base_cfg, base_stats = load_model(spec.init_from)
             self.base_hash = read_checkpoint_config(spec.init_from)["weights_sha256"]
@@ -144,7 +159,7 @@ class Trainer:
         self._data()
         spec, cfg, w = self.spec, self.cfg, self.world
         cams, sensors = self.source.cameras, self.source.tactile_sensors
-        self.policy = DecoPolicy(
+        self.policy = make_policy(
             self.model,
             self.stats,
             cameras=cams,
@@ -153,6 +168,8 @@ class Trainer:
             schedule=cfg.schedule,
             time_sampling=cfg.time_sampling,
         ).to(w.device)
+        if cfg.stage == "plugin" and cfg.token_cache and not cfg.augment:
+            self._cache_image_tokens()
         if w.distributed and w.device.type == "cuda":
             # Batch statistics over the global batch, so N GPUs train like one. (SyncBatchNorm needs GPUs:
             # on CPU/gloo each process normalises its own micro-batch.)
@@ -181,6 +198,29 @@ class Trainer:
             write_json(self.out / "config.json", self.run_config())
             write_json(self.out / "stats.json", self.stats)
         self.logger = RunLogger(self.out, enabled=w.is_main, wandb=cfg.wandb, config=self.run_config())
+
+    def _cache_image_tokens(self) -> None:
+        """The frozen trunk's image tokens, computed once per frame (deco.train.token_cache)."""
+        from deco.train.token_cache import cached_dataset
+
+        policy, w = self.policy, self.world
+        policy.eval()  # the frozen trunk's BatchNorm runs in eval mode in this stage anyway
+        for name in ("train_set", "val_set"):
+            ds = getattr(self, name)
+            if ds is None:
+                continue
+            if w.distributed and not w.is_main:
+                barrier(w)  # the main process computes and writes the cache first
+            ds = cached_dataset(
+                ds,
+                policy.image_tokens,
+                policy.model.img_tokens,
+                self.cfg.token_cache_dir or None,
+                log=print if w.is_main else (lambda _msg: None),
+            )
+            if w.distributed and w.is_main:
+                barrier(w)
+            setattr(self, name, ds)
 
     def run_config(self) -> dict[str, Any]:
         spec = self.spec
@@ -223,8 +263,8 @@ class Trainer:
         if self.world.is_main:
             path = self.ckpt_dir / f"step_{self.step:07d}"
             ts = self.ckpt_dir / f".training_state_{self.step:07d}.tmp"
-            if ts.exists():
-                shutil.rmtree(ts)
+            for stale in self.ckpt_dir.glob(".training_state_*.tmp"):  # left by killed runs, or this step's
+                shutil.rmtree(stale, ignore_errors=True)
             save_training_state(
                 ts,
                 weights=self.model.state_dict(),
@@ -264,6 +304,11 @@ class Trainer:
             print(f"resumed from {path} at step {self.step}")
 
     # ---- the loop ---------------------------------------------------------------------------------
+    @property
+    def stopped(self) -> bool:
+        """Whether the last `fit` ended early on SIGINT/SIGTERM (its checkpoint was written)."""
+        return self._stop
+
     def _on_signal(self, signum: int, frame: Any) -> None:
         self._stop = True
 
@@ -311,6 +356,9 @@ class Trainer:
             batch_sampler=IndexBatches(self.batches, epoch, start_step),
             num_workers=self.cfg.num_workers,
             pin_memory=self.world.device.type == "cuda",
+            # its own stream for the workers' base seed: the global torch RNG (saved in checkpoints) is
+            # not drawn from when an epoch starts or resumes, so a resumed run's RNG equals an uninterrupted one's
+            generator=torch.Generator().manual_seed(_loader_seed(self.cfg.seed, self.world.rank, epoch)),
         )
 
     def fit(self) -> Path:

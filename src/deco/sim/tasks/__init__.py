@@ -1,15 +1,16 @@
 """DECO-Sim tasks, from weakly to strongly tactile, mirroring the paper's task families.
 
 Registered now:
-    pick_place  the left hand drags a plate to the middle, the right hand puts a can on it (weakly tactile)
-    lid_press   press a spring-loaded lid until its hidden latch engages, then let go (strongly tactile)
+    pick_place   the left hand drags a plate to the middle, the right hand puts a block on it (weakly
+                 tactile: the control)
+    lid_press    press a lid just hard enough for its hidden latch: the band is set by the lid's spring,
+                 which only the pads feel; over-pressing jams it (strongly tactile)
+    plug_insert  push a plug into an opaque socket until it seats at a hidden depth, felt as a force rise;
+                 pushing on breaks it (strongly tactile)
 
-Planned, on the same `Task` base class (scene bodies, seeded `reset`, `after_step` mechanics, `evaluate`
-returning success/stage/failure, and a scripted expert):
-    sorting     objects on a moving conveyor (a kinematic slide joint driven in `after_step`), each picked
-                and dropped into the bin of its colour by the hand on that side
-    insertion   a bimanual plug and socket, the plug occluding the socket at the end; success when the
-                plug's depth in the socket passes a threshold, stages pick / align / insert
+Planned, on the same `Task` base class: `sorting` (objects on a moving conveyor, each dropped into the
+bin of its colour). Scripted experts live in `deco.sim.experts`, which imports the tasks, never the
+other way round.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from __future__ import annotations
 from deco.sim.tasks.base import Task, TaskStatus
 from deco.sim.tasks.lid_press import LidPress
 from deco.sim.tasks.pick_place import PickPlace
+from deco.sim.tasks.plug_insert import PlugInsert
 
-TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (PickPlace, LidPress)}
+TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (PickPlace, LidPress, PlugInsert)}
 
 
 def get_task(name: str) -> Task:
@@ -32,4 +34,4 @@ def get_task(name: str) -> Task:
     return TASKS[name]()
 
 
-__all__ = ["TASKS", "LidPress", "PickPlace", "Task", "TaskStatus", "get_task"]
+__all__ = ["TASKS", "LidPress", "PickPlace", "PlugInsert", "Task", "TaskStatus", "get_task"]

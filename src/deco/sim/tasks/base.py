@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import mujoco
 import numpy as np
 
 from deco.sim.robot import scene_xml
-
-if TYPE_CHECKING:
-    from deco.sim.env import DecoSimEnv
-    from deco.sim.expert import ScriptedExpert
 
 
 @dataclass(frozen=True)
@@ -22,13 +18,17 @@ class TaskStatus:
     success: bool
     stage: int  # how many of the task's stages are complete now (0 .. len(stages))
     failure: str | None = None  # an unrecoverable failure seen now ("drop"), or None
+    # Each stage's own condition now (one per stage, in order), independent of the other stages; the
+    # environment ORs them over the episode into `info["stages_reached"]`. Empty: derive from `stage`.
+    conditions: tuple[bool, ...] = ()
 
 
 class Task:
     """Base class of a task. Subclasses set the class attributes and override the hooks.
 
     The environment calls `bind` once after compiling the scene, `reset` at each episode start (after the
-    robot is at home), `after_step` after each control step's physics, then `evaluate`.
+    robot is at home), `after_step` after each control step's physics, then `evaluate`. A task knows
+    nothing of policies: its scripted expert lives in `deco.sim.experts`, which imports the task.
     """
 
     name: ClassVar[str]
@@ -36,6 +36,7 @@ class Task:
     max_steps: ClassVar[int]  # episode length limit at 30 Hz
     stages: ClassVar[tuple[str, ...]]  # names of the stages, in order; the last one is success
     description: ClassVar[str] = ""
+    touch: ClassVar[str] = "weak"  # "weak": vision suffices; "strong": the pads carry what nothing else does
 
     def bodies_xml(self) -> str:
         return ""
@@ -59,9 +60,6 @@ class Task:
         """Task mechanics that run once per control step (latches and the like)."""
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> TaskStatus:
-        raise NotImplementedError
-
-    def make_expert(self, env: DecoSimEnv) -> ScriptedExpert:
         raise NotImplementedError
 
 
@@ -110,3 +108,27 @@ def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
         if model.body_parentid[b] in out:
             out.add(b)
     return out
+
+
+def place_clear(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    rng: np.random.Generator,
+    body: int,
+    xs: tuple[float, float],
+    ys: tuple[float, float],
+    clear_of: set[int],
+    tries: int = 50,
+) -> None:
+    """Put a fixed `body` at a random (x, y) in the ranges where no geom of it touches `clear_of`.
+
+    Used for objects the resting robot must not touch at the start: a hand resting on a lid would press
+    it by an amount that depends on the hidden spring, and the cameras would see it.
+    """
+    tree = subtree_bodies(model, body)
+    for _ in range(tries):
+        model.body_pos[body] = [rng.uniform(*xs), rng.uniform(*ys), 0.0]
+        mujoco.mj_forward(model, data)
+        if not touching(model, data, tree, clear_of):
+            return
+    raise RuntimeError(f"no place for body {model.body(body).name!r} clear of the robot in {tries} tries")

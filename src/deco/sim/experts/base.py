@@ -1,9 +1,9 @@
 """Scripted experts: smooth Cartesian motions through arm IK, hand open/close primitives, tactile checks.
 
-An expert is a policy with the same interface as `deco.policy.Policy` (`reset()`, `select_action(obs)`),
-so the rollout harness and the demo recorder treat it like a learned policy. It may read the simulator's
-state through the environment it was built for (where the objects are), and it reads touch from the
-observation's taxels like a policy would.
+An expert is a policy with the same interface as `deco.runtime.PolicyRuntime` (`reset()`,
+`select_action(obs)`), so the rollout harness and the demo recorder treat it like a learned policy. It
+may read the simulator's state through the environment it was built for (where the objects are), and it
+reads touch from the observation's taxels like a policy would.
 
 A task's script is a generator: each `yield` is one 30 Hz action. Helpers such as `move` yield a
 minimum-jerk motion of both palms and hands; `select_action` advances the generator by one step.
@@ -11,15 +11,17 @@ minimum-jerk motion of both palms and hands; `select_action` advances the genera
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Iterator, Mapping
+from typing import Any, ClassVar, Protocol
 
+import mujoco
 import numpy as np
 
 from deco.constants import (
     LEFT_ARM_SLICE,
     LEFT_HAND_SLICE,
     OBS_STATE,
+    OBS_TACTILE,
     RIGHT_ARM_SLICE,
     RIGHT_HAND_SLICE,
     tactile_key,
@@ -27,9 +29,16 @@ from deco.constants import (
 from deco.sim.ik import ArmIK
 from deco.sim.robot import home_action
 from deco.sim.tactile import GAIN
+from deco.sim.tasks.base import Task
 
-if TYPE_CHECKING:
-    from deco.sim.env import DecoSimEnv
+
+class SimHandle(Protocol):
+    """What an expert needs of an environment (`deco.sim.env.DecoSimEnv` is one)."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    task: Task
+
 
 ARM_SLICES = {"left": LEFT_ARM_SLICE, "right": RIGHT_ARM_SLICE}
 HAND_SLICES = {"left": LEFT_HAND_SLICE, "right": RIGHT_HAND_SLICE}
@@ -69,15 +78,30 @@ def _slerp(r0: np.ndarray, r1: np.ndarray, s: float) -> np.ndarray:
     return r0 @ (np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k)
 
 
-def hand_force(obs: dict, side: str) -> float:
+def hand_force(obs: Mapping[str, Any], side: str) -> float:
     """Total normal force (N) the hand's pads feel, from the observation's raw taxels."""
-    return float(np.asarray(obs[tactile_key(side)]).sum()) / GAIN
+    key = tactile_key(side)
+    if key not in obs:
+        raise KeyError(f"the observation has no {key!r}: a blind expert must not read the pads")
+    return float(np.asarray(obs[key]).sum()) / GAIN
 
 
 class ScriptedExpert:
     """Base class: tracks commanded palm poses and hand postures, turns them into 28-D actions."""
 
-    def __init__(self, env: DecoSimEnv) -> None:
+    # Open-loop stand-ins for the script's touch decisions, with the values a blind sweep tries.
+    blind_grid: ClassVar[dict[str, tuple[float, ...]]] = {}
+
+    def __init__(self, env: SimHandle, blind: Mapping[str, float] | None = None) -> None:
+        if blind is not None:
+            unknown = set(blind) - set(self.blind_grid)
+            missing = set(self.blind_grid) - set(blind)
+            if unknown or missing:
+                raise ValueError(
+                    f"{type(self).__name__} blind parameters are {sorted(self.blind_grid)}; "
+                    f"unknown {sorted(unknown)}, missing {sorted(missing)}"
+                )
+        self.blind = dict(blind) if blind is not None else None
         self.env = env
         self.ik = {side: ArmIK(env.model, side) for side in ("left", "right")}
         self.rest = home_action()
@@ -92,6 +116,8 @@ class ScriptedExpert:
         self._script = None  # the script restarts from the next observation's posture
 
     def select_action(self, obs: dict) -> np.ndarray:
+        if self.blind is not None:
+            obs = {k: v for k, v in obs.items() if not k.startswith(OBS_TACTILE)}
         self.obs = obs
         if self._script is None:
             # Start from the measured arms and hands; the head keeps its home posture.

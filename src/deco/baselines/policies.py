@@ -1,0 +1,102 @@
+"""One factory for every policy kind (DECO, DP, ACT): network, policy and checkpoint loading.
+
+The kind is the model config's `policy` ("deco" for a DECO `ModelConfig`, "dp" or "act" for the
+configs in deco.baselines.config), stored in every checkpoint's config.json.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+POLICY_KINDS = ("deco", "dp", "act")
+
+
+def _kind(cfg: Any) -> str:
+    kind = getattr(cfg, "policy", None)
+    if kind not in POLICY_KINDS:
+        raise ValueError(f"unknown policy kind {kind!r} of {type(cfg).__name__}; known: {POLICY_KINDS}")
+    return kind
+
+
+def build_network(cfg: Any) -> nn.Module:
+    """The plain network of a model config."""
+    kind = _kind(cfg)
+    if kind == "dp":
+        from deco.model.diffusion_policy import DiffusionPolicyNet
+
+        return DiffusionPolicyNet(cfg)
+    if kind == "act":
+        from deco.model.act import ACTNet
+
+        return ACTNet(cfg)
+    from deco.model.deco import DECO
+
+    return DECO(cfg)
+
+
+def policy_class(cfg: Any) -> type:
+    """DecoPolicy, DiffusionPolicy or ACTPolicy: the same interface (compute_loss/forward,
+    predict_action_chunk, normalizer, cfg, checkpoint_config, from_checkpoint)."""
+    kind = _kind(cfg)
+    if kind == "dp":
+        from deco.baselines.dp import DiffusionPolicy
+
+        return DiffusionPolicy
+    if kind == "act":
+        from deco.baselines.act import ACTPolicy
+
+        return ACTPolicy
+    from deco.policy import DecoPolicy
+
+    return DecoPolicy
+
+
+def make_policy(model: nn.Module, stats: Mapping[str, Any], **kw: Any) -> nn.Module:
+    """Wrap a network in its policy (keyword arguments as DecoPolicy's)."""
+    return policy_class(model.cfg)(model, stats, **kw)
+
+
+def load_policy(
+    path: str | Path, *, adapter: str | Path | None = None, device: str | torch.device = "cpu"
+) -> nn.Module:
+    """The policy of a checkpoint directory, whatever its kind."""
+    from deco.checkpoint import read_checkpoint_config
+    from deco.config import model_config_from_dict
+
+    cfg = model_config_from_dict(read_checkpoint_config(path)["model"])
+    return policy_class(cfg).from_checkpoint(path, adapter=adapter, device=device)
+
+
+def baseline_info(preset: Any) -> dict[str, Any]:
+    """`deco info` for a DP or ACT preset: the keys of a DECO preset's info, plus the policy kind and,
+    for DP, the global condition width."""
+    from deco.config import stride32_size, to_dict
+    from deco.model import count_parameters
+
+    cfg = preset.model
+    model = build_network(cfg)
+    h, w = stride32_size(cfg.image_size)
+    tokens = {"image": 0, "image_per_view": 0, "action": cfg.chunk_size, "tactile": 0, "state": 0}
+    if cfg.policy == "act":
+        tokens.update(image=cfg.num_views * h * w, image_per_view=h * w, state=1 if cfg.state_dim else 0)
+    info = {
+        "preset": preset.name,
+        "description": preset.description,
+        "policy": cfg.policy,
+        "stage": preset.train.stage,
+        "total_params": count_parameters(model),
+        "trainable_params": count_parameters(model, trainable_only=True),
+        "unused_params": 0,
+        "unused_param_names": [],
+        "tokens": tokens,
+        "model": to_dict(cfg),
+        "train": to_dict(preset.train),
+    }
+    if cfg.policy == "dp":
+        info["global_condition"] = model.cond_dim
+    return info

@@ -1,0 +1,1 @@
+"""Benchmarks that run through the package's own pipeline: `deco bench learning`."""

@@ -1,0 +1,129 @@
+"""`deco bench learning`: demos -> every policy -> closed-loop success on every DECO-Sim task."""
+
+from __future__ import annotations
+
+import argparse
+
+# Preset of each benchmark policy, per preset family. The plug-in policy starts from DECO's checkpoint.
+FAMILIES: dict[str, dict[str, str]] = {
+    "sim-small": {
+        "DECO": "sim-small",
+        "DECO.p": "sim-small-p",
+        "DECO.ds": "sim-small-ds",
+        "DECO.cs": "sim-small-cs",
+        "DP": "sim-small-dp",
+        "DP.t": "sim-small-dp-t",
+        "ACT": "sim-small-act",
+    },
+    "paper": {
+        "DECO": "deco",
+        "DECO.p": "deco-p",
+        "DECO.ds": "deco-ds",
+        "DECO.cs": "deco-cs",
+        "DP": "dp",
+        "DP.t": "dp-t",
+        "ACT": "act",
+    },
+    "debug": {
+        "DECO": "debug",
+        "DECO.p": "debug-p",
+        "DECO.ds": "debug-ds",
+        "DECO.cs": "debug-cs",
+        "DP": "debug-dp",
+        "DP.t": "debug-dp-t",
+        "ACT": "debug-act",
+    },
+}
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    bench = subparsers.add_parser("bench", help="benchmarks through the package's own pipeline")
+    verbs = bench.add_subparsers(dest="bench_verb", metavar="BENCH_VERB", required=True)
+    p = verbs.add_parser(
+        "learning",
+        help="record demos of every DECO-Sim task, train DECO, DECO.p, DECO.ds, DECO.cs, DP, DP.t and ACT, "
+        "evaluate each on each task; resumable",
+    )
+    p.add_argument("--out", default="outputs/bench_learning", help="output folder (results.md inside)")
+    p.add_argument(
+        "--cells",
+        nargs="+",
+        default=None,
+        help="run only these cells (glob patterns such as 'train:DECO*' or 'eval:*:lid_press'), "
+        "with the cells they need; `--list` shows them",
+    )
+    p.add_argument("--list", action="store_true", help="print the recipe's cells and whether each is done")
+    p.add_argument("--tasks", nargs="+", default=None, help="DECO-Sim tasks (default: all three)")
+    p.add_argument("--policies", nargs="+", default=None, help=f"subset of {list(FAMILIES['sim-small'])}")
+    p.add_argument(
+        "--family",
+        choices=sorted(FAMILIES),
+        default=None,
+        help="preset family: sim-small on a CPU (default), paper with --device cuda, debug for tests",
+    )
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    p.add_argument("--demos", type=int, default=None, help="demonstrations per task (default 40)")
+    p.add_argument(
+        "--eval-episodes", type=int, default=None, help="episodes per policy and task (default 100)"
+    )
+    p.add_argument("--steps", type=int, default=None, help="training steps of every policy (plug-in: half)")
+    p.add_argument(
+        "--image-size",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("H", "W"),
+        help="camera resolution for recording and evaluation (default 96 128)",
+    )
+    p.set_defaults(func=_learning)
+
+
+def make_recipe(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from deco.bench.learning import CUDA_POLICIES, Recipe
+
+    recipe = Recipe(device=args.device)
+    family = args.family or ("paper" if args.device == "cuda" else "sim-small")
+    policies = list(CUDA_POLICIES if family == "paper" else recipe.policies)
+    policies = [replace(p, preset=FAMILIES[family][p.name]) for p in policies]
+    if args.policies:
+        unknown = sorted(set(args.policies) - {p.name for p in policies})
+        if unknown:
+            raise ValueError(f"unknown policies {unknown}; choose from {[p.name for p in policies]}")
+        policies = [p for p in policies if p.name in args.policies]
+    if args.steps is not None:
+        policies = [replace(p, steps=max(1, args.steps // 2) if p.base else args.steps) for p in policies]
+    changes = {"policies": tuple(policies)}
+    if args.tasks:
+        changes["tasks"] = tuple(args.tasks)
+    for key in ("demos", "eval_episodes"):
+        if getattr(args, key) is not None:
+            changes[key] = getattr(args, key)
+    if args.image_size:
+        changes["image_size"] = tuple(args.image_size)
+    return replace(recipe, **changes)
+
+
+def _learning(args: argparse.Namespace) -> int:
+    from deco.bench.learning import Interrupted, LearningBenchmark, select_cells
+    from deco.sim.tasks import get_task
+
+    recipe = make_recipe(args)
+    for t in recipe.tasks:
+        get_task(t)  # a typo is an error now, not after an hour of training
+    bench = LearningBenchmark(args.out, recipe)
+    if args.list:
+        for cell in select_cells(recipe, args.cells):
+            print(f"{'done' if bench.result(cell) else 'todo'}  {cell}")
+        return 0
+    try:
+        results = bench.run(args.cells)
+    except Interrupted as e:
+        print(f"deco bench learning: stopped: {e}. Run the same command again to resume.")
+        return 130
+    from deco.bench.learning import results_table
+
+    print(results_table(results))
+    print(f"results: {bench.out / 'results.md'}, {bench.out / 'results.json'}, {bench.out / 'results.png'}")
+    return 0

@@ -1,0 +1,415 @@
+"""The learning benchmark: what touch buys, measured end to end in DECO-Sim.
+
+For every task it records expert demonstrations into one multi-task dataset (the task index is each
+policy's task condition, as the paper trains per scenario), trains each policy of the recipe on it
+(DECO vision; DECO.p on that frozen base; DECO.ds and DECO.cs from scratch; the DP, DP.t and ACT
+baselines), evaluates every policy on every task on unseen seeds and writes `results.json`,
+`results.md` (success, Wilson 95% interval, per-stage counts, trainable parameters, CPU time) and
+`results.png`.
+
+Every cell (one recording, one training, one evaluation) writes its result file when it completes and is
+skipped when that file exists, so an interrupted run resumes where it stopped (an interrupted training
+continues from its last checkpoint); `--cells` runs a subset. Evaluation seeds start at EVAL_SEED, far
+from the demonstration seeds (0, 1, ... per task) and below the blind sweeps' seeds.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import platform
+import shutil
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+EVAL_SEED = 100_000
+TASKS = ("pick_place", "lid_press", "plug_insert")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    name: str  # row label (DECO, DECO.p, ...)
+    preset: str  # deco.config preset
+    steps: int  # optimiser steps
+    base: str | None = None  # the policy whose final checkpoint this one starts from (plug-in stage)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    tasks: tuple[str, ...] = TASKS
+    demos: int = 30  # expert demonstrations per task
+    image_size: tuple[int, int] = (96, 128)  # camera resolution for recording and evaluation
+    eval_episodes: int = 100  # per policy and task
+    n_action_steps: int = 8  # actions executed per predicted chunk (the same for every policy)
+    policies: tuple[PolicySpec, ...] = field(
+        default_factory=lambda: (
+            PolicySpec("DECO", "sim-small", 1000),
+            PolicySpec("DECO.p", "sim-small-p", 500, base="DECO"),
+            PolicySpec("DECO.ds", "sim-small-ds", 1000),
+            PolicySpec("DECO.cs", "sim-small-cs", 1000),
+            PolicySpec("DP", "sim-small-dp", 1000),
+            PolicySpec("DP.t", "sim-small-dp-t", 1000),
+            PolicySpec("ACT", "sim-small-act", 1000),
+        )
+    )
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        names = [p.name for p in self.policies]
+        if len(set(names)) != len(names):
+            raise ValueError(f"policy names must be unique, got {names}")
+        for p in self.policies:
+            if p.base is not None and p.base not in names:
+                raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
+        if self.demos < 1 or self.eval_episodes < 1:
+            raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")
+
+
+# Paper-sized policies for a GPU run (`--device cuda`): the DECO-50 family and the original baselines.
+CUDA_POLICIES = (
+    PolicySpec("DECO", "deco", 20000),
+    PolicySpec("DECO.p", "deco-p", 10000, base="DECO"),
+    PolicySpec("DECO.ds", "deco-ds", 20000),
+    PolicySpec("DECO.cs", "deco-cs", 20000),
+    PolicySpec("DP", "dp", 20000),
+    PolicySpec("DP.t", "dp-t", 20000),
+    PolicySpec("ACT", "act", 20000),
+)
+
+
+class Interrupted(RuntimeError):
+    """A training cell was stopped by SIGINT/SIGTERM: its checkpoint is kept, the benchmark stops."""
+
+
+def cell_names(recipe: Recipe) -> list[str]:
+    """Every cell of the recipe, in the order they run."""
+    cells = [f"record:{t}" for t in recipe.tasks]
+    cells += [f"train:{p.name}" for p in recipe.policies]
+    cells += [f"eval:{p.name}:{t}" for p in recipe.policies for t in recipe.tasks]
+    return cells
+
+
+def select_cells(recipe: Recipe, patterns: list[str] | None) -> list[str]:
+    """The cells matching any of `patterns` (fnmatch, e.g. 'train:DECO*' or 'eval:*:lid_press'), plus
+    the cells they need (a policy's training needs the recordings and its base)."""
+    import fnmatch
+
+    every = cell_names(recipe)
+    if not patterns:
+        return every
+    chosen = {c for c in every if any(fnmatch.fnmatchcase(c, p) for p in patterns)}
+    unknown = [p for p in patterns if not any(fnmatch.fnmatchcase(c, p) for c in every)]
+    if unknown:
+        raise ValueError(f"--cells {unknown} match no cell; cells are: {', '.join(every)}")
+    specs = {p.name: p for p in recipe.policies}
+    grew = True
+    while grew:
+        need = set()
+        for c in chosen:
+            kind, *rest = c.split(":")
+            if kind == "eval":
+                need.add(f"train:{rest[0]}")
+            if kind == "train":
+                need.update(f"record:{t}" for t in recipe.tasks)
+                if specs[rest[0]].base:
+                    need.add(f"train:{specs[rest[0]].base}")
+        grew = not need <= chosen
+        chosen |= need
+    return [c for c in every if c in chosen]
+
+
+def bench_policy(checkpoint: str, adapter: str | None, n_action_steps: int, env: object):
+    """A learned policy for the rollout harness (module level: worker processes unpickle it)."""
+    from deco.runtime import PolicyRuntime
+
+    return PolicyRuntime.from_checkpoint(checkpoint, adapter=adapter, n_action_steps=n_action_steps, seed=0)
+
+
+class LearningBenchmark:
+    def __init__(self, out: str | Path, recipe: Recipe, log=print) -> None:
+        self.out = Path(out)
+        self.recipe = recipe
+        self.log = log
+        self.specs = {p.name: p for p in recipe.policies}
+
+    # ---- paths -------------------------------------------------------------------------------------
+    def demos(self, task: str | None = None) -> Path:
+        return self.out / "demos" if task is None else self.out / "demos" / task
+
+    def run_dir(self, policy: str) -> Path:
+        return self.out / "runs" / policy
+
+    def eval_dir(self, policy: str, task: str) -> Path:
+        return self.out / "evals" / policy / task
+
+    def _done(self, cell: str) -> Path:
+        return self.out / "cells" / (cell.replace(":", "__") + ".json")
+
+    def result(self, cell: str) -> dict | None:
+        path = self._done(cell)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def _finish(self, cell: str, result: dict) -> dict:
+        path = self._done(cell)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(result, indent=2))
+        os.replace(tmp, path)
+        return result
+
+    # ---- cells -------------------------------------------------------------------------------------
+    def run(self, cells: list[str] | None = None) -> dict:
+        self.out.mkdir(parents=True, exist_ok=True)
+        # What every cell shares must not change between runs into one folder; policies may be added.
+        recipe_file = self.out / "recipe.json"
+        shared = {k: v for k, v in _recipe_json(self.recipe).items() if k != "policies"}
+        if recipe_file.is_file() and json.loads(recipe_file.read_text()) != shared:
+            raise ValueError(
+                f"{self.out} holds a benchmark run with another recipe ({recipe_file}: "
+                f"{recipe_file.read_text()}); use another --out or remove it"
+            )
+        recipe_file.write_text(json.dumps(shared, indent=2))
+        for p in self.recipe.policies:
+            done = self.result(f"train:{p.name}")
+            if done is not None and (done["preset"], done["steps"]) != (p.preset, p.steps):
+                raise ValueError(
+                    f"{p.name} was trained in {self.out} as {done['preset']} for {done['steps']} steps, "
+                    f"the recipe asks for {p.preset} for {p.steps} steps"
+                )
+        todo = select_cells(self.recipe, cells)
+        for i, cell in enumerate(todo, 1):
+            if self.result(cell) is not None:
+                self.log(f"[{i}/{len(todo)}] {cell}: done before, kept")
+                continue
+            self.log(f"[{i}/{len(todo)}] {cell} ...")
+            t0, c0 = time.time(), _cpu_seconds()
+            kind, *rest = cell.split(":")
+            if kind == "record":
+                result = self.record(rest[0])
+            elif kind == "train":
+                result = self.train(rest[0])
+            else:
+                result = self.evaluate(rest[0], rest[1])
+            result.update(wall_s=time.time() - t0, cpu_s=_cpu_seconds() - c0)
+            self._finish(cell, result)
+            self.log(f"[{i}/{len(todo)}] {cell}: {result.get('line', 'done')} ({result['wall_s']:.0f} s)")
+        return self.write_results()
+
+    def record(self, task: str) -> dict:
+        from deco.sim.record import record_demos
+
+        out = self.demos(task)
+        if out.exists():
+            shutil.rmtree(out)  # a half-written recording is redone whole
+        summary = record_demos(
+            task, self.recipe.demos, out, seed=0, image_size=self.recipe.image_size, overwrite=True
+        )
+        return {"line": f"{summary['episodes']} demos, {summary['frames']} frames", **summary}
+
+    def train(self, name: str) -> dict:
+        from deco.config import get_preset
+        from deco.model import count_parameters
+        from deco.train.trainer import RunSpec, Trainer, latest_checkpoint
+
+        spec = self.specs[name]
+        preset = get_preset(spec.preset)
+        run = self.run_dir(name)
+        init_from = None
+        if spec.base is not None:
+            init_from = str(self.result(f"train:{spec.base}")["checkpoint"])
+        steps = spec.steps
+        train_cfg = replace(
+            preset.train,
+            val_every=max(steps // 4, 1),
+            save_every=max(steps // 4, 1),
+            # The plug-in stage trains on cached image tokens of the frozen trunk: no augmentation.
+            augment=preset.train.augment and preset.train.stage != "plugin",
+            num_workers=min(preset.train.num_workers, 1),
+        )
+        resume = latest_checkpoint(run) is not None
+        trainer = Trainer(
+            RunSpec(
+                preset=preset.name,
+                model=preset.model,
+                train=train_cfg,
+                data=str(self.demos()),
+                out=run,
+                steps=steps,
+                init_from=init_from,
+                resume=resume,
+                device=self.recipe.device,
+                progress=True,
+            )
+        )
+        trainer.setup()
+        t0, start = time.time(), trainer.step
+        trainer.fit()
+        if trainer.stopped:
+            raise Interrupted(f"training {name} was interrupted; its checkpoint is in {run}")
+        ckpt = latest_checkpoint(run)
+        adapter = run / "adapter" if trainer.cfg.stage == "plugin" else None
+        steps_per_s = (trainer.step - start) / max(time.time() - t0, 1e-9)
+        return {
+            "line": f"{steps} steps, {steps_per_s:.2f} steps/s",
+            "checkpoint": str(ckpt),
+            "adapter": str(adapter) if adapter else None,
+            "base_checkpoint": init_from,
+            "preset": preset.name,
+            "params_total": count_parameters(trainer.model),
+            "params_trainable": count_parameters(trainer.model, trainable_only=True),
+            "steps": steps,
+            "steps_per_s": steps_per_s,
+            "resumed": resume,
+        }
+
+    def evaluate(self, name: str, task: str) -> dict:
+        from deco.eval.report import summarize, write_report
+        from deco.eval.rollout import run_episodes
+
+        trained = self.result(f"train:{name}")
+        base = trained["base_checkpoint"] or trained["checkpoint"]
+        adapter = trained["adapter"]
+        factory = functools.partial(bench_policy, base, adapter, self.recipe.n_action_steps)
+        out = self.eval_dir(name, task)
+        results = run_episodes(
+            factory,
+            task,
+            self.recipe.eval_episodes,
+            EVAL_SEED,
+            video_dir=out / "videos",
+            n_videos=1,
+            image_size=self.recipe.image_size,
+        )
+        write_report(results, out, task=task, extra={"policy": name, "checkpoint": base, "adapter": adapter})
+        summary = {k: v for k, v in summarize(results, task).items() if k != "table"}
+        return {"line": f"{summary['successes']}/{summary['episodes']} successes", **summary}
+
+    # ---- results -----------------------------------------------------------------------------------
+    def write_results(self) -> dict:
+        rows = []
+        for p in self.recipe.policies:
+            trained = self.result(f"train:{p.name}")
+            cpu = trained["cpu_s"] if trained else None
+            if trained and p.base and self.result(f"train:{p.base}"):
+                cpu_base = self.result(f"train:{p.base}")["cpu_s"]
+            else:
+                cpu_base = None
+            for t in self.recipe.tasks:
+                ev = self.result(f"eval:{p.name}:{t}")
+                rows.append(
+                    {
+                        "policy": p.name,
+                        "preset": p.preset,
+                        "task": t,
+                        "trainable_params": trained["params_trainable"] if trained else None,
+                        "total_params": trained["params_total"] if trained else None,
+                        "train_steps": p.steps,
+                        "train_cpu_s": cpu,
+                        "base_train_cpu_s": cpu_base,
+                        "eval": ev,
+                    }
+                )
+        record = {t: self.result(f"record:{t}") for t in self.recipe.tasks}
+        results = {
+            "recipe": _recipe_json(self.recipe),
+            "machine": _machine(),
+            "eval_seed": EVAL_SEED,
+            "record": record,
+            "rows": rows,
+            "cpu_s_total": sum(
+                r["cpu_s"] for c in cell_names(self.recipe) if (r := self.result(c)) is not None
+            ),
+        }
+        (self.out / "results.json").write_text(json.dumps(results, indent=2))
+        (self.out / "results.md").write_text(results_table(results))
+        plot_results(results, self.out / "results.png")
+        return results
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process (all its threads) and of its finished child processes."""
+    import resource
+
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def _recipe_json(recipe: Recipe) -> dict:
+    d = asdict(recipe)
+    d["tasks"] = list(recipe.tasks)
+    d["image_size"] = list(recipe.image_size)
+    return d
+
+
+def _machine() -> dict:
+    import torch
+
+    return {
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "date": time.strftime("%Y-%m-%d"),
+    }
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.0f}%"
+
+
+def results_table(results: dict) -> str:
+    """The markdown table of a benchmark's results.json (one row per policy and task)."""
+    lines = [
+        "| policy | task | success | Wilson 95% | stages reached | trainable params | train CPU |",
+        "|---|---|---|---|---|---:|---:|",
+    ]
+    for r in results["rows"]:
+        ev = r["eval"]
+        if ev is None:
+            cells = ["not run", "", ""]
+        else:
+            lo, hi = ev["ci95"]
+            stages = ", ".join(f"{s['name']} {s['reached']}" for s in ev["per_stage"])
+            cells = [
+                f"{ev['successes']}/{ev['episodes']} ({_pct(ev['success_rate'])})",
+                f"[{_pct(lo)}, {_pct(hi)}]",
+                stages,
+            ]
+        params = f"{r['trainable_params']:,}" if r["trainable_params"] is not None else ""
+        cpu = f"{r['train_cpu_s'] / 60:.0f} min" if r["train_cpu_s"] is not None else ""
+        lines.append(f"| {r['policy']} | `{r['task']}` | " + " | ".join(cells) + f" | {params} | {cpu} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_results(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    tasks = results["recipe"]["tasks"]
+    policies = list(dict.fromkeys(r["policy"] for r in results["rows"]))
+    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(tasks) * max(1, len(policies)) / 3), 4))
+    width = 0.8 / max(1, len(policies))
+    x = np.arange(len(tasks))
+    for k, name in enumerate(policies):
+        rates, errs = [], [[], []]
+        for t in tasks:
+            ev = next((r["eval"] for r in results["rows"] if r["policy"] == name and r["task"] == t), None)
+            rate = ev["success_rate"] if ev else 0.0
+            lo, hi = ev["ci95"] if ev else (0.0, 0.0)
+            rates.append(100 * rate)
+            errs[0].append(100 * (rate - lo))
+            errs[1].append(100 * (hi - rate))
+        ax.bar(x + (k - (len(policies) - 1) / 2) * width, rates, width, yerr=errs, capsize=2, label=name)
+    ax.set_xticks(x, tasks)
+    ax.set_ylabel("success rate (%), Wilson 95% interval")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"DECO-Sim learning benchmark ({results['recipe']['eval_episodes']} unseen seeds per cell)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

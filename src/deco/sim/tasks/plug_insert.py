@@ -1,0 +1,128 @@
+"""`plug_insert`: push a plug down into its socket until it seats, without forcing it past its seat.
+
+Strongly tactile, in the spirit of the paper's assembly tasks: the final seating happens inside an opaque
+socket and is felt, not seen. The plug stands in the socket's mouth, always sticking out by the same
+height; how deep its seat lies is hidden and changes from episode to episode (SEAT_DEPTH), and so does
+the friction it slides with. Pushed onto the seat, the pads feel the force rise sharply above the sliding
+friction; that is the moment to stop. Pushed on past it, harder than BREAK_FORCE for a couple of control
+steps, the plug's pins break and the episode fails ("broken"); stopped short, the plug is not seated.
+
+Randomised: the socket's position, the seat's depth, the sliding friction. Stages: the plug has been
+pushed in (by a few millimetres), the plug is seated, the hand has let go of the seated plug (success).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from deco.sim.robot import WORLD_COLLISION, fmt_vec
+from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, subtree_bodies, touching
+
+SOCKET_HALF = (0.05, 0.05, 0.02)
+PLUG_HALF = (0.018, 0.018, 0.02)  # the plug's shank, inside the socket
+CAP_HALF = (0.04, 0.04, 0.006)  # the plug's cap, pressed by the palm
+PROTRUSION = 0.035  # the cap's underside starts this far above the socket's top
+SOCKET_X, SOCKET_Y = (0.25, 0.34), (-0.20, -0.05)
+SEAT_DEPTH = (0.004, 0.032)  # m the plug travels before it seats, uniform per episode
+FRICTION = (1.5, 5.0)  # N of sliding friction, uniform per episode
+BREAK_FORCE = 8.0  # N on the seat that breaks the pins
+BREAK_STEPS = 2
+SEAT_TOLERANCE = 0.001  # the plug counts as seated within this distance of its seat
+PUSHED = 0.003  # the plug counts as pushed in past this travel
+RELEASE_CLEARANCE = 0.03
+
+
+class PlugInsert(Task):
+    name = "plug_insert"
+    task_index = 2
+    max_steps = 200
+    stages = ("pushed", "seated", "released")
+    description = "push the plug into its socket until it seats, then let go"
+    touch = "strong"
+
+    def bodies_xml(self) -> str:
+        hz = SOCKET_HALF[2]
+        plug_z = 2 * hz + PROTRUSION - PLUG_HALF[2]  # the shank's centre: its top meets the cap
+        return f"""
+    <body name="socket" pos="0.3 -0.12 0">
+      <geom name="socket" type="box" pos="0 0 {hz}" size="{fmt_vec(SOCKET_HALF)}" rgba="0.2 0.22 0.28 1"
+            {WORLD_COLLISION}/>
+      <body name="plug" pos="0 0 {plug_z:.6g}" gravcomp="1">
+        <joint name="plug" type="slide" axis="0 0 1" range="-0.03 0" damping="4" armature="0.01"
+               frictionloss="3"/>
+        <geom name="plug_shank" type="box" size="{fmt_vec(PLUG_HALF)}" rgba="0.85 0.5 0.1 1" mass="0.05"
+              {WORLD_COLLISION}/>
+        <geom name="plug_cap" type="box" pos="0 0 {PLUG_HALF[2] + CAP_HALF[2]:.6g}" size="{fmt_vec(CAP_HALF)}"
+              rgba="0.85 0.5 0.1 1" mass="0.05" friction="1.0 0.01 0.001" {WORLD_COLLISION}/>
+      </body>
+    </body>"""
+
+    def extra_xml(self) -> str:
+        # The shank slides inside the socket: the joint (its range and friction) is the socket's bore.
+        return '<contact><exclude body1="socket" body2="plug"/></contact>'
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self.socket = body_id(model, "socket")
+        self.plug = body_id(model, "plug")
+        self.joint = joint_id(model, "plug")
+        self.qadr = model.jnt_qposadr[self.joint]
+        self.dadr = model.jnt_dofadr[self.joint]
+        self.cap = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "plug_cap")
+        self.hand = subtree_bodies(model, body_id(model, "right_hand"))
+        self.robot = subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
+            model, body_id(model, "left_hand")
+        )
+        self.palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        place_clear(model, data, rng, self.socket, SOCKET_X, SOCKET_Y, self.robot)
+        self.seat_depth = float(rng.uniform(*SEAT_DEPTH))
+        model.jnt_range[self.joint] = [-self.seat_depth, 0.0]
+        model.dof_frictionloss[self.dadr] = rng.uniform(*FRICTION)
+        self.seated = False
+        self.broken = False
+        self.peak_force = 0.0
+        self._over = 0
+
+    def seat_force(self, data: mujoco.MjData) -> float:
+        """Force (N) the seat takes now (the joint's lower limit), beyond friction and weight."""
+        if self.travel(data) < self.seat_depth - 0.0005:
+            return 0.0  # off the seat: any limit force is the plug's top rest
+        n = data.nefc
+        mask = (data.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT) & (
+            data.efc_id[:n] == self.joint
+        )
+        return float(data.efc_force[:n][mask].sum())
+
+    def travel(self, data: mujoco.MjData) -> float:
+        return float(-data.qpos[self.qadr])
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        if self.broken:
+            return
+        force = self.seat_force(data)
+        self.peak_force = max(self.peak_force, force)
+        self._over = self._over + 1 if force > BREAK_FORCE else 0
+        if self._over >= BREAK_STEPS:
+            self.broken = True
+            return
+        if not self.seated and self.travel(data) > self.seat_depth - SEAT_TOLERANCE:
+            self.seated = True
+
+    def cap_top(self, data: mujoco.MjData) -> float:
+        return float(data.geom_xpos[self.cap][2] + CAP_HALF[2])
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> TaskStatus:
+        pushed = self.travel(data) > PUSHED
+        clear = data.site_xpos[self.palm][2] > self.cap_top(data) + RELEASE_CLEARANCE and not touching(
+            model, data, {self.plug}, self.hand
+        )
+        success = self.seated and clear and not self.broken
+        stage = 3 if success else 2 if self.seated else 1 if pushed else 0
+        return TaskStatus(
+            success=success,
+            stage=stage,
+            failure="broken" if self.broken else None,
+            conditions=(pushed, self.seated, success),
+        )

@@ -1,0 +1,73 @@
+"""`deco bench learning` end to end on a tiny recipe: cells, caching, resume, results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from deco.bench.learning import PolicySpec, Recipe, select_cells
+from deco.cli import main
+
+TINY = [
+    "--family",
+    "debug",
+    "--tasks",
+    "lid_press",
+    "--demos",
+    "1",
+    "--eval-episodes",
+    "1",
+    "--steps",
+    "2",
+    "--image-size",
+    "64",
+    "64",
+]
+
+
+def test_cells_pull_in_what_they_need():
+    recipe = Recipe(
+        tasks=("lid_press",),
+        policies=(PolicySpec("DECO", "debug", 2), PolicySpec("DECO.p", "debug-p", 1, base="DECO")),
+    )
+    assert select_cells(recipe, ["eval:DECO.p:*"]) == [
+        "record:lid_press",
+        "train:DECO",
+        "train:DECO.p",
+        "eval:DECO.p:lid_press",
+    ]
+    with pytest.raises(ValueError, match="match no cell"):
+        select_cells(recipe, ["eval:DP:*"])
+    with pytest.raises(ValueError, match="not in the recipe"):
+        Recipe(policies=(PolicySpec("DECO.p", "debug-p", 1, base="DECO"),))
+
+
+def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
+    out = tmp_path / "bench"
+    args = ["bench", "learning", "--out", str(out), *TINY, "--policies", "DECO", "DECO.p"]
+    assert main(args) == 0
+    results = json.loads((out / "results.json").read_text())
+    rows = {(r["policy"], r["task"]): r for r in results["rows"]}
+    assert set(rows) == {("DECO", "lid_press"), ("DECO.p", "lid_press")}
+    for r in rows.values():
+        assert r["eval"]["episodes"] == 1 and 0 <= r["eval"]["successes"] <= 1
+        assert [s["name"] for s in r["eval"]["per_stage"]] == ["lid_down", "latched", "released"]
+        assert r["train_cpu_s"] > 0
+    # The adapter trains a small part of what the vision policy trains.
+    assert rows["DECO.p", "lid_press"]["trainable_params"] < rows["DECO", "lid_press"]["trainable_params"]
+    assert (out / "results.png").stat().st_size > 1000
+    table = (out / "results.md").read_text()
+    assert "| DECO.p | `lid_press` |" in table
+    train = json.loads((out / "cells" / "train__DECO.p.json").read_text())
+    assert (
+        train["base_checkpoint"] == json.loads((out / "cells" / "train__DECO.json").read_text())["checkpoint"]
+    )
+    # Everything is cached: a second run redoes nothing; --list says so.
+    capsys.readouterr()
+    assert main(args) == 0
+    assert capsys.readouterr().out.count("done before, kept") == 5
+    assert main([*args, "--list"]) == 0
+    assert all(line.startswith("done") for line in capsys.readouterr().out.splitlines())
+    # Another recipe into the same folder is refused.
+    assert main(["bench", "learning", "--out", str(out), *TINY[:-3], "--image-size", "48", "64"]) == 2

@@ -1,0 +1,133 @@
+"""The README's commands and tables: the test block CI runs, and the script that rewrites result tables."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from deco.eval.report import write_report
+from deco.eval.rollout import EpisodeResult
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load_script():
+    spec = importlib.util.spec_from_file_location("readme_tables", ROOT / "benchmarks" / "readme_tables.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+readme_tables = _load_script()
+
+
+def _ci_block(text: str) -> list[str]:
+    """The lines .ci/run executes (the same awk rule: between the markers, without the fences)."""
+    m = re.search(r"^<!-- ci:test -->\n(.*?)^<!-- /ci:test -->$", text, re.S | re.M)
+    assert m, "README.md has no <!-- ci:test --> ... <!-- /ci:test --> block for .ci/run"
+    return [line for line in m.group(1).splitlines() if not line.startswith("```")]
+
+
+def test_readme_test_block_installs_the_test_extra_and_peers_then_runs_pytest():
+    text = (ROOT / "README.md").read_text()
+    lines = [line.split("#")[0].strip() for line in _ci_block(text)]
+    assert lines[-1] == "python -m pytest -q"
+    assert 'pip install -e ".[test]"' in lines
+    assert "pip install --no-deps -r requirements/test-peers.txt" in lines
+    # The torch line is the same as the one at the top of the README.
+    torch_lines = {line for line in lines if line.startswith("pip install torch")}
+    top = text.split("```bash\n", 1)[1].split("```", 1)[0]
+    assert torch_lines and torch_lines <= {line.split("#")[0].strip() for line in top.splitlines()}
+    assert re.search(r'^test = \[[^\]]*"pytest', (ROOT / "pyproject.toml").read_text(), re.M)  # the extra
+    peers = (ROOT / "requirements" / "test-peers.txt").read_text()
+    assert re.search(r"^openpi-client==", peers, re.M)
+    assert "awk '/^<!-- ci:test -->$/" in (ROOT / ".ci" / "run").read_text()
+
+
+README = """# x
+
+intro
+
+<!-- results:demo -->
+| old | table |
+|---|---|
+| 1 | 2 |
+<!-- /results:demo -->
+
+after
+"""
+
+
+def test_rewrites_a_block_from_a_plain_table(tmp_path):
+    readme, run = tmp_path / "README.md", tmp_path / "run.json"
+    readme.write_text(README)
+    run.write_text(
+        json.dumps(
+            {
+                "commit": "0123456789abcdef0123456789abcdef01234567",
+                "date": "2026-12-13",
+                "command": "deco quickstart",
+                "columns": ["what", "params"],
+                "align": ["left", "right"],
+                "rows": [["DECO", 22514268], {"what": "a | b", "params": None}],
+            }
+        )
+    )
+    assert readme_tables.main(["demo", str(run), "--readme", str(readme), "--check"]) == 1
+    assert readme_tables.main(["demo", str(run), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "| old |" not in text and text.startswith("# x\n\nintro\n") and text.endswith("after\n")
+    assert "| what | params |\n|---|---:|\n| DECO | 22,514,268 |\n| a \\| b |  |" in text
+    assert "commit `0123456789ab`" in text and "`deco quickstart`" in text and "2026-12-13" in text
+    assert readme_tables.main(["demo", str(run), "--readme", str(readme), "--check"]) == 0  # idempotent
+    assert readme_tables.main(["demo", str(run), "--readme", str(readme)]) == 0
+    assert readme.read_text() == text
+
+
+def test_rows_from_eval_reports(tmp_path):
+    stages = ("lid_down", "latched", "released")
+    for name, reached in (
+        ("vision", [(True, True, False), (True, False, False)]),
+        ("plugin", [(True,) * 3] * 2),
+    ):
+        results = [
+            EpisodeResult(
+                k, k, all(r), sum(r), stages, None if all(r) else "timeout", 9, 1.0, stages_reached=r
+            )
+            for k, r in enumerate(reached)
+        ]
+        write_report(results, tmp_path / name, task="lid_press")
+    run = {
+        "commit": "abcdef1-dirty",
+        "evals": [
+            {"label": "DECO", "eval_info": "vision/eval_info.json", "extra": {"trainable params": 10}},
+            {"label": "DECO.p", "eval_info": "plugin/eval_info.json", "extra": {"trainable params": 2}},
+        ],
+    }
+    block = readme_tables.render_block(run, "quickstart", "run.json", tmp_path)
+    assert (
+        "| policy (lid_press, 2 episodes) | success | Wilson 95% | lid_down | latched | released |" in block
+    )
+    assert "| DECO | 0/2 (0%) | [0%, 66%] | 2/2 | 1/2 | 0/2 | 10 |" in block
+    assert "| DECO.p | 2/2 (100%) | [34%, 100%] | 2/2 | 2/2 | 2/2 | 2 |" in block
+    assert "commit `abcdef1-dirty`" in block
+
+
+def test_refuses_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="commit"):
+        readme_tables.render_block({"columns": ["a"], "rows": []}, "x", "run.json", tmp_path)
+    with pytest.raises(ValueError, match="2 cells for 1 columns"):
+        readme_tables.render_block(
+            {"commit": "abcdef1", "columns": ["a"], "rows": [[1, 2]]}, "x", "r", tmp_path
+        )
+    with pytest.raises(ValueError, match="Blocks in the file: \\['demo'\\]"):
+        readme_tables.replace_block(README, "other", "x")
+    readme, run = tmp_path / "README.md", tmp_path / "run.json"
+    readme.write_text(README)
+    run.write_text(json.dumps({"commit": "abcdef1", "columns": ["a"], "rows": [[1]]}))
+    assert readme_tables.main(["missing", str(run), "--readme", str(readme)]) == 2
+    assert readme.read_text() == README
