@@ -24,7 +24,8 @@ import numpy as np
 from deco.constants import CAMERAS, INSPIRE_HAND, STATE_DIM, TACTILE_SENSORS
 from deco.data import ChunkDataset, open_dataset
 from deco.data.convert import convert_to_lerobot
-from deco.data.deco50 import TABLE_FILE, _table, color_path, tactile_path
+from deco.data.deco50 import color_path, tactile_path
+from deco.data.deco50_table import TABLE_FILE, make_table
 from deco.data.transforms import letterbox
 
 H, W = 480, 640
@@ -78,7 +79,7 @@ def write_deco50(root: Path, episodes: int, frames: int) -> None:
                 )
                 np.save(tactile_path(d, f, s), t.astype(np.float32))
         state = np.cumsum(rng.normal(0, 0.01, (frames, STATE_DIM)), 0)
-        _table(state, state + 0.01, 0).to_pickle(d / TABLE_FILE)
+        make_table(state, state + 0.01, 0).to_pickle(d / TABLE_FILE)
 
 
 def time_items(get, n_items: int, n_total: int, seed: int = 0) -> float:

@@ -266,7 +266,7 @@ def _rng(run: Path) -> tuple[torch.Tensor, dict]:
     return load_file(str(ts / "optimizer.safetensors"))["rng.torch_cpu"], meta
 
 
-def test_resumed_run_saves_the_rng_states_of_an_uninterrupted_run(tmp_path):
+def test_a_resumed_run_saves_the_rng_states_of_an_uninterrupted_run_and_clears_dead_staging(tmp_path):
     from deco.data.synthetic import write_synthetic_deco50
 
     data = tmp_path / "d50"
@@ -277,8 +277,12 @@ def test_resumed_run_saves_the_rng_states_of_an_uninterrupted_run(tmp_path):
     _deco("train", "--out", str(tmp_path / "full"), *common)
     _deco("train", "--out", str(tmp_path / "cut"), *common)
     shutil.rmtree(tmp_path / "cut" / "checkpoints" / "step_0000004")  # as if killed after step 2
+    for dead in (".step_0000009.x1y2.tmp", ".training_state_0000003.tmp"):  # writes killed earlier
+        (tmp_path / "cut" / "checkpoints" / dead / "sub").mkdir(parents=True)
+    (tmp_path / "cut" / "checkpoints" / ".latest.json.q9.tmp").write_text("{")
     fast = ["--set", "augment=false", "--set", "num_workers=0", "--no-progress", "--device", "cpu"]
     _deco("train", "--resume", str(tmp_path / "cut"), *fast)
+    assert not list((tmp_path / "cut" / "checkpoints").glob(".*.tmp")), "staging leftovers were kept"
     (torch_full, meta_full), (torch_cut, meta_cut) = _rng(tmp_path / "full"), _rng(tmp_path / "cut")
     assert torch.equal(torch_full, torch_cut), "the resumed run's torch RNG drifted"
     assert meta_full["numpy_rng"] == meta_cut["numpy_rng"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 
@@ -223,3 +224,25 @@ def test_source_pickles(two_episodes):
     src.read_images(0, 0)
     clone = pickle.loads(pickle.dumps(src))
     np.testing.assert_array_equal(clone.episode_arrays(1)[ACTION], src.episode_arrays(1)[ACTION])
+
+
+@pytest.mark.parametrize("orient", ["list", "columns", "index", "records", "split"])
+def test_data_json_in_every_pandas_orient_is_read_without_the_pickle(tmp_path, orient):
+    from deco.data.deco50_table import make_table
+
+    ep = synthetic_episode(4, height=16, width=16, task_index=1)
+    d = write_episode(tmp_path / "ds" / "episode_000000", **ep)
+    table = make_table(ep["state"].astype(np.float64), ep["action"].astype(np.float64), 1)
+    if orient == "list":
+        text = json.dumps(table.to_dict("list"), default=int)
+    else:
+        text = table.to_json(orient=orient, double_precision=15)
+    (d / "data.json").write_text(text)
+    (d / "data.pkl").write_bytes(b"not a pickle")  # never opened while data.json holds the table
+    src = open_dataset(tmp_path / "ds")
+    np.testing.assert_array_equal(src.episode_arrays(0)[OBS_STATE], ep["state"])
+    assert src.episode_tasks == [1]
+    bad = {**table.to_dict("list"), "left_obs": [[0.0] * 12] * 4}  # holds the table, but wrongly
+    (d / "data.json").write_text(json.dumps(bad, default=int))
+    with pytest.raises(DatasetError, match="must hold 13 values per row; found 12"):
+        open_dataset(tmp_path / "ds")  # an error of data.json, not a silent fall-back to the pickle

@@ -14,6 +14,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+import torch
 from PIL import Image
 
 from deco.constants import ACTION, OBS_STATE, tactile_key
@@ -37,14 +38,13 @@ def write_foreign(root, lengths=(4, 3)):
     images, `next.reward` / `next.done`, a string feature, robot_type koch, integer fps."""
     rng = np.random.default_rng(0)
     n_all = sum(lengths)
+    tactile_right = rng.integers(0, 255, (n_all, H, W, 3), dtype=np.uint8)
     data = {
         "observation.image": [_png(rng.integers(0, 255, (H, W, 3), dtype=np.uint8)) for _ in range(n_all)],
         "observation.images.wrist": [
             _png(rng.integers(0, 255, (H, W, 3), dtype=np.uint8)) for _ in range(n_all)
         ],
-        "observation.images.tactile_right": [
-            _png(rng.integers(0, 255, (H, W, 3), dtype=np.uint8)) for _ in range(n_all)
-        ],
+        "observation.images.tactile_right": [_png(im) for im in tactile_right],
         "observation.state": rng.normal(size=(n_all, 28)).astype(np.float32),
         "action": rng.normal(size=(n_all, 28)).astype(np.float32),
         "observation.state.tactile_left": rng.integers(0, 4096, (n_all, 6)).astype(np.float32),
@@ -117,7 +117,7 @@ def write_foreign(root, lengths=(4, 3)):
         "features": feats,
     }
     (root / "meta/info.json").write_text(json.dumps(info))
-    return data
+    return {**data, "tactile_right": tactile_right}
 
 
 def test_other_camera_and_tactile_names_are_read_and_the_rest_reported(tmp_path):
@@ -128,14 +128,20 @@ def test_other_camera_and_tactile_names_are_read_and_the_rest_reported(tmp_path)
     np.testing.assert_array_equal(
         src.episode_arrays(1)[tactile_key("left")], data["observation.state.tactile_left"][4:]
     )
-    assert set(src.unused_features) == {"language", "observation.images.tactile_right"}
-    assert "not numeric" in src.unused_features["language"]
+    assert src.tactile_images == ("right",)  # observation.images.tactile_right: tactile as images
+    assert set(src.unused_features) == {"language"} and "not numeric" in src.unused_features["language"]
     assert set(src.extra_features) == {"next.reward", "next.done"}
     assert "not read: language" in src.describe()
     ds = ChunkDataset(src, [0, 1], 2, image_size=(32, 32))
     sample = ds[5]
     assert sample["observation.images.image"].shape == (3, 32, 32)
     assert sample["observation.images.wrist"].shape == (3, 32, 32)
+    tac = sample[tactile_key("right")]
+    assert tac.dtype == torch.uint8 and tac.shape == (3, H, W)
+    np.testing.assert_array_equal(tac.permute(1, 2, 0).numpy(), data["tactile_right"][5])
+    assert sample[tactile_key("left")].dtype == torch.float32
+    fit = ChunkDataset(src, [0, 1], 2, image_size=(32, 32), tactile_image_size=(16, 24))
+    assert fit[0][tactile_key("right")].shape == (3, 16, 24)
 
 
 def test_explicit_key_maps(tmp_path):
@@ -145,7 +151,7 @@ def test_explicit_key_maps(tmp_path):
         camera_keys="observation.images.wrist=left,observation.image=right",
         tactile_keys={"observation.state.tactile_left": "hand"},
     )
-    assert src.cameras == ("left", "right") and src.tactile_sensors == ("hand",)
+    assert src.cameras == ("left", "right") and src.tactile_sensors == ("hand",) and src.tactile_images == ()
     assert "observation.images.tactile_right" in src.unused_features
     with pytest.raises(DatasetError, match="does not have"):
         open_dataset(tmp_path / "ds", camera_keys="observation.images.top")
@@ -176,6 +182,8 @@ def test_convert_keeps_names_robot_type_fps_and_extra_features(tmp_path):
     assert info["features"]["next.reward"]["dtype"] == "float32"
     assert info["features"]["next.done"]["dtype"] == "bool"
     out = open_dataset(dst)
+    assert out.cameras == ("image", "wrist") and out.tactile_images == ("right",)
+    np.testing.assert_array_equal(out.read_tactile_images(1, 2)["right"], data["tactile_right"][6])
     assert set(out.extra_features) == {"next.reward", "next.done"}
     extras = out.episode_extras(0)
     np.testing.assert_array_equal(extras["next.reward"], data["next.reward"][:4])
@@ -183,3 +191,22 @@ def test_convert_keeps_names_robot_type_fps_and_extra_features(tmp_path):
     table = pq.read_table(dst / "data/chunk-000/file-000.parquet")
     assert table.schema.field("next.done").type == pa.bool_()
     np.testing.assert_array_equal(out.episode_arrays(1)[OBS_STATE], data["observation.state"][4:])
+
+
+def test_two_dimensional_taxel_grids_and_tactile_in_plural_states():
+    from pathlib import Path
+
+    from deco.data.lerobot import _column_array
+    from deco.data.lerobot_keys import map_features
+
+    grid = pa.array([[[1, 2, 3], [4, 5, 6]], [[7, 8, 9], [10, 11, 12]]], type=pa.list_(pa.list_(pa.int16())))
+    np.testing.assert_array_equal(_column_array(grid, 6, "t", Path("x"), "e"), np.arange(1, 13).reshape(2, 6))
+    with pytest.raises(DatasetError, match="must have 5 values per frame; found 6"):
+        _column_array(grid, 5, "t", Path("x"), "e")
+    fm = map_features(
+        {
+            "observation.states.tactile_depth": {"dtype": "float32", "shape": [16, 16, 1]},
+            "observation.tactile.left": {"dtype": "int16", "shape": [6, 6]},
+        }
+    )
+    assert fm.tactile == {"depth": "observation.states.tactile_depth", "left": "observation.tactile.left"}

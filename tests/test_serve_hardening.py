@@ -192,10 +192,9 @@ def test_requests_that_arrive_together_share_one_forward_and_get_their_own_chunk
         others = [threading.Thread(target=run, args=(i, OBS[i])) for i in (1, 2, 3)]
         for t in others:
             t.start()
-        deadline = time.monotonic() + 30
-        while running.server._in_progress < 4 and time.monotonic() < deadline:
+        deadline = time.monotonic() + 30  # the three requests are decoded and queued behind the held forward
+        while running.server._batcher._jobs.qsize() < 3 and time.monotonic() < deadline:
             time.sleep(0.01)
-        time.sleep(0.2)  # let the three requests be decoded and queued behind the held forward
         policy.release.set()
         for t in [first, *others]:
             t.join(60)

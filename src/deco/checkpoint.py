@@ -17,6 +17,7 @@ model.safetensors), so a checkpoint never makes the loader download or read anyt
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
@@ -61,7 +62,19 @@ def remove_stale_staging(final: Path) -> None:
     Only one process writes a given path (rank 0 of a run), so any such entry is dead."""
     if not final.parent.is_dir():
         return
-    for entry in final.parent.glob(f".{final.name}.*.tmp"):
+    for entry in final.parent.glob(f".{glob.escape(final.name)}.*.tmp"):
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+
+
+def clear_staging(folder: Path) -> None:
+    """Remove every `.*.tmp` file and folder of `folder`: call it where one process owns the folder (a
+    run's checkpoints/, before a save), so that writes killed at any step leave nothing behind."""
+    if not folder.is_dir():
+        return
+    for entry in folder.glob(".*.tmp"):
         if entry.is_dir() and not entry.is_symlink():
             shutil.rmtree(entry, ignore_errors=True)
         else:

@@ -188,7 +188,9 @@ def state_bounds(
         return None
     if lo.shape != (dim,) or hi.shape != (dim,):
         return None
-    span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, 1e-3)])
+    # At least 0.01 per dimension: a joint that never moved in the demonstrations (a head at 0 rad)
+    # still admits a policy's small drift (+-1 rad at the default tolerance); 1e12 is still refused.
+    span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, 1e-2)])
     return lo - tolerance * span, hi + tolerance * span
 
 

@@ -3,6 +3,8 @@
 ACT samples nothing at inference, so `noise` and `generator` are accepted (the runtime and trainer pass
 them to every policy) and unused there. Its checkpoints ask the runtime for temporal ensembling
 (`temporal_ensemble_coeff`, 0.01 as the original) unless the caller chooses a replanning queue.
+In training the latent's reparameterisation noise (like dropout) comes from each process's own torch
+RNG (or `generator`), so unlike the flow noise it is not drawn per global batch.
 """
 
 from __future__ import annotations

@@ -192,7 +192,7 @@ class LearningBenchmark:
                 result = self.train(rest[0])
             else:
                 result = self.evaluate(rest[0], rest[1])
-            result.update(wall_s=time.time() - t0, cpu_s=_cpu_seconds() - c0)
+            result.update(wall_s=time.time() - t0, cpu_s=_cpu_seconds() - c0, commit=code_version())
             self._finish(cell, result)
             self.log(f"[{i}/{len(todo)}] {cell}: {result.get('line', 'done')} ({result['wall_s']:.0f} s)")
         return self.write_results()
@@ -324,6 +324,7 @@ class LearningBenchmark:
         }
         (self.out / "results.json").write_text(json.dumps(results, indent=2))
         (self.out / "results.md").write_text(results_table(results))
+        (self.out / "results.readme.json").write_text(json.dumps(readme_json(results), indent=2))
         plot_results(results, self.out / "results.png")
         return results
 
@@ -381,6 +382,40 @@ def results_table(results: dict) -> str:
         cpu = f"{r['train_cpu_s'] / 60:.0f} min" if r["train_cpu_s"] is not None else ""
         lines.append(f"| {r['policy']} | `{r['task']}` | " + " | ".join(cells) + f" | {params} | {cpu} |")
     return "\n".join(lines) + "\n"
+
+
+def code_version() -> str:
+    """`git rev-parse HEAD` of the package's checkout (+ "-dirty" with uncommitted changes), or "unknown"."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=here, capture_output=True, text=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def readme_json(results: dict) -> dict:
+    """The results as a table for `benchmarks/readme_tables.py` (one row per policy and task)."""
+    commits = sorted({r["eval"].get("commit", "unknown") for r in results["rows"] if r["eval"]})
+    m = results["machine"]
+    columns = ["policy", "task", "success", "Wilson 95%", "stages reached", "trainable params", "train CPU"]
+    table = results_table(results).splitlines()[2:]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table]
+    return {
+        "commit": ", ".join(commits) or "unknown",
+        "date": m["date"],
+        "machine": f"{m['cpus']}-CPU {m['processor']}, torch {m['torch']}, {m['threads']} threads",
+        "columns": columns,
+        "align": ["left", "left", "left", "left", "left", "right", "right"],
+        "rows": rows,
+    }
 
 
 def plot_results(results: dict, path: Path) -> None:

@@ -1,5 +1,7 @@
-"""Datasets: readers for the DECO-50 layout and LeRobot v3.0 / v2.1, a LeRobot v3 writer, statistics and
-the chunk dataset training reads.
+"""Datasets: readers for the DECO-50 layout (episode folders, or the released per-episode .tar.gz archives
+read in place) and LeRobot v3.0 / v2.1, a LeRobot v3 writer, statistics and the chunk dataset training
+reads. Import order, bottom up: errors, archive, images -> source (the interface) -> the readers
+(deco50*, lerobot*) -> layouts (`open_dataset`) -> convert, stats, chunks, commands.
 
 Importing `deco.data` is cheap (the CLI imports it for `--help`); the names below load their modules on
 first use.

@@ -98,7 +98,6 @@ class ArchiveIndex:
                 for m in tar:
                     if m.isfile():
                         members[m.name.removeprefix("./")] = Member(m.offset_data, m.size)
-            saved_gz: Path | None = None
             if gzipped:
                 fobj.seek(0, os.SEEK_END)  # completes the seek points up to the end of the stream
         except (tarfile.TarError, OSError, EOFError, ValueError) as e:
@@ -108,9 +107,6 @@ class ArchiveIndex:
         finally:
             fobj.close()
         return cls(path, members, saved_gz, gzipped)
-
-    def names(self) -> list[str]:
-        return list(self.members)
 
 
 def _open_stream(path: Path, gzipped: bool, gz_index: Path | None) -> BinaryIO:

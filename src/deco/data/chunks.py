@@ -4,7 +4,8 @@ Sample i of a `ChunkDataset` is frame f of episode e (in the order of `episodes`
 
     observation.images.<cam>   uint8 [3,H,W]   letterboxed (grey 128) or resized; augmented if asked
     observation.state          float32 [S]
-    observation.tactile.<s>    float32 [K]     raw values (the Normalizer scales them on the device)
+    observation.tactile.<s>    float32 [K]     raw values (the Normalizer scales them on the device), or
+                               uint8 [3,h,w]   for a source's `tactile_images` (GelSight-like sensors)
     task_index                 int64 []
     action                     float32 [T,A]   frames f .. f+T-1, past the end padded with the last action
     action_is_pad              bool [T]        True on the padded steps
@@ -74,12 +75,14 @@ class ChunkDataset(torch.utils.data.Dataset):
         seed: int = 0,
         tactile_in_memory: bool | None = None,
         obs_horizon: int = 1,
+        tactile_image_size: tuple[int, int] | None = None,
     ) -> None:
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         if obs_horizon < 1:
             raise ValueError(f"obs_horizon must be >= 1, got {obs_horizon}")
         self.obs_horizon = obs_horizon
+        self.tactile_image_size = None if tactile_image_size is None else tuple(tactile_image_size)
         if resize not in ("letterbox", "resize"):
             raise ValueError(f"unknown resize mode {resize!r}; choose 'letterbox' or 'resize'")
         bad = [e for e in episodes if not 0 <= e < source.num_episodes]
@@ -191,6 +194,10 @@ class ChunkDataset(torch.utils.data.Dataset):
         sample[OBS_STATE] = self._stack([torch.from_numpy(self._state[pos][f].copy()) for f in frames])
         per_frame = [self._taxels(pos, ep, f) for f in frames]
         sample.update({k: self._stack([t[k] for t in per_frame]) for k in per_frame[0]})
+        if src.tactile_images:  # tactile as images: uint8 [3,h,w], fit to tactile_image_size if given
+            tac_images = [src.read_tactile_images(ep, f) for f in frames]
+            for s in src.tactile_images:
+                sample[tactile_key(s)] = self._stack([self._tactile_image(t[s]) for t in tac_images])
         sample[TASK_INDEX] = torch.tensor(int(self._task[pos][frame]), dtype=torch.int64)
         sample[ACTION] = torch.from_numpy(action[np.minimum(steps, n - 1)])
         sample[ACTION_IS_PAD] = torch.from_numpy(is_pad)
@@ -200,6 +207,11 @@ class ChunkDataset(torch.utils.data.Dataset):
 
     def _stack(self, per_frame: list[torch.Tensor]) -> torch.Tensor:
         return per_frame[0] if self.obs_horizon == 1 else torch.stack(per_frame)  # [(To,) ...]
+
+    def _tactile_image(self, im: np.ndarray) -> torch.Tensor:
+        if self.tactile_image_size is not None:
+            im = prepare_image(im, self.tactile_image_size, self.resize)
+        return torch.from_numpy(np.require(im, requirements=("C", "W"))).permute(2, 0, 1)  # [3,h,w]
 
     def _views(self, ep: int, frame: int) -> torch.Tensor:
         views = self.source.read_images(ep, frame, fit=self.image_size, fit_mode=self.resize)

@@ -27,7 +27,10 @@ def convert_to_lerobot(
 ) -> tuple[Path, list[SkippedEpisode]]:
     """Write `src` as a LeRobot v3.0 dataset at `dst`; returns (dst, skipped episodes).
 
-    State, action and taxels are copied exactly; images are re-encoded (mp4, or PNG with video=False).
+    State, action and taxels are copied exactly, with the source's feature names, robot type and fps;
+    other numeric features of a LeRobot source (`next.reward`, `next.done`, ...) are carried over as they
+    are, and what cannot be (`source.unused_features`) is reported by `deco convert`. Images are
+    re-encoded (mp4, or PNG with video=False).
     With `skip_bad`, an episode whose arrays or images fail to read is left out (its images are checked
     before anything of it is written) and reported; otherwise the first bad episode aborts the
     conversion and nothing is left at `dst`.
@@ -37,7 +40,9 @@ def convert_to_lerobot(
     with LeRobotWriter(
         dst,
         fps=source.fps,
-        cameras=source.cameras,
+        # tactile images are stored as LeRobot image streams observation.images.tactile_<sensor>, the name
+        # the reader maps back to tactile
+        cameras=(*source.cameras, *(f"tactile_{s}" for s in source.tactile_images)),
         state_names=_names(source.state_names, source.state_dim),
         action_names=_names(source.action_names, source.action_dim),
         state_dim=source.state_dim,
@@ -54,8 +59,8 @@ def convert_to_lerobot(
             try:
                 arrays = source.episode_arrays(ep)
                 if skip_bad:  # decode every image first, so a bad one drops the episode before it is written
-                    for f in range(source.episode_lengths[ep]):
-                        source.read_images(ep, f)
+                    for _ in _frames(source, ep):
+                        pass
             except DatasetError as err:
                 if not skip_bad:
                     raise
@@ -76,7 +81,9 @@ def convert_to_lerobot(
 
 def _frames(source: EpisodeSource, ep: int) -> Iterator[dict[str, np.ndarray]]:
     for f in range(source.episode_lengths[ep]):
-        yield source.read_images(ep, f)
+        views = source.read_images(ep, f)
+        views.update({f"tactile_{s}": im for s, im in source.read_tactile_images(ep, f).items()})
+        yield views
 
 
 def _names(names: Any, dim: int) -> Any:

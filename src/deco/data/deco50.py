@@ -48,8 +48,6 @@ from deco.data.errors import DatasetError, SkippedEpisode
 from deco.data.images import decode_image
 from deco.data.source import EpisodeSource
 
-_table = make_table  # the writer's table (benchmarks build tables with it)
-
 
 def color_path(ep_dir: Path, frame: int, view: int) -> Path:
     return ep_dir / "colors" / f"{frame:03d}_color_{view}.jpg"

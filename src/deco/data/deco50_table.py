@@ -56,21 +56,23 @@ def make_table(state: np.ndarray, action: np.ndarray, task_index: int) -> Any:
 def read_table(read: Callable[[str], bytes], names: Sequence[str], where: str, episode: str) -> EpisodeTable:
     """The episode table from `data.json` (when it holds the columns) or `data.pkl`; `read(name)` gives a
     file's bytes, `names` are the files there, `where` names the episode folder or archive in errors."""
-    json_error: DatasetError | None = None
     if JSON_TABLE_FILE in names:
         path = f"{where}/{JSON_TABLE_FILE}"
         try:
             table = _json_table(read(JSON_TABLE_FILE), path, episode)
             missing = [c for c in _NEEDED if c not in table]
-            if not missing:
-                return _parse(table, path, episode)
-            json_error = DatasetError(
-                f"data.json has no columns {missing}; columns: {sorted(table)}", path=path, episode=episode
-            )
-        except DatasetError as e:
-            json_error = e
-        if TABLE_FILE not in names:
-            raise json_error
+            if missing:
+                raise DatasetError(
+                    f"data.json has no columns {missing}; columns: {sorted(table)}",
+                    path=path,
+                    episode=episode,
+                )
+        except DatasetError:
+            if TABLE_FILE not in names:
+                raise
+            table = None  # data.json does not hold the table: read data.pkl
+        if table is not None:
+            return _parse(table, path, episode)  # it does: its errors are the episode's errors
     path = f"{where}/{TABLE_FILE}"
     try:
         obj = safe_loads_pickle(read(TABLE_FILE), path)
@@ -82,7 +84,7 @@ def read_table(read: Callable[[str], bytes], names: Sequence[str], where: str, e
 def _json_table(data: bytes, path: str, episode: str) -> dict[str, Any]:
     try:
         obj = json.loads(data)
-    except ValueError as e:
+    except (ValueError, RecursionError) as e:
         raise DatasetError(f"data.json is not JSON: {e}", path=path, episode=episode) from e
     if isinstance(obj, dict) and set(obj) >= {"columns", "data"} and isinstance(obj["data"], list):
         cols = obj["columns"]  # orient="split"

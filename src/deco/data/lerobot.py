@@ -46,13 +46,19 @@ def _column_array(column: Any, width: int, what: str, path: Path, episode: str) 
     """A parquet column of fixed- or variable-size lists (or scalars) as float32 [N, width]."""
     import pyarrow as pa
 
+    def is_list(t: Any) -> bool:
+        return pa.types.is_list(t) or pa.types.is_fixed_size_list(t) or pa.types.is_large_list(t)
+
     col = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
     n = len(col)
-    if (
-        pa.types.is_list(col.type)
-        or pa.types.is_fixed_size_list(col.type)
-        or pa.types.is_large_list(col.type)
-    ):
+    if is_list(col.type) and is_list(col.type.value_type):  # a 2-D feature (a taxel grid): [N, h, w]
+        values = col
+        while is_list(values.type):
+            if values.null_count:
+                raise DatasetError(f"{what} has missing values", path=path, episode=episode)
+            values = values.flatten()
+        values = np.asarray(values, dtype=np.float32)
+    elif is_list(col.type):
         if col.null_count:
             raise DatasetError(f"{what} has {col.null_count} missing rows", path=path, episode=episode)
         sizes = np.diff(np.asarray(col.offsets)) if not pa.types.is_fixed_size_list(col.type) else None
@@ -139,7 +145,12 @@ class LeRobotSource(EpisodeSource):
             where=str(info_path),
         )
         self._camera_key = fmap.cameras
-        self._image_dtype = {cam: features[key]["dtype"] for cam, key in fmap.cameras.items()}
+        self._tactile_image_key = fmap.tactile_images
+        # every image stream (cameras and tactile images): feature key -> "video" | "image"
+        self._visual = {
+            k: features[k]["dtype"] for k in (*fmap.cameras.values(), *fmap.tactile_images.values())
+        }
+        self.tactile_images = tuple(fmap.tactile_images)
         self.cameras = tuple(fmap.cameras)
         self._tactile_key = fmap.tactile
         self.taxels = {s: int(np.prod(features[k]["shape"])) for s, k in fmap.tactile.items()}
@@ -194,17 +205,16 @@ class LeRobotSource(EpisodeSource):
                 ),
                 "videos": {},
             }
-            for cam, dtype in self._image_dtype.items():
+            for key, dtype in self._visual.items():
                 if dtype != "video":
                     continue
-                key = self._camera_key[cam]
                 try:
                     path = self.root / vtemplate.format(
                         video_key=key,
                         chunk_index=int(r[f"videos/{key}/chunk_index"]),
                         file_index=int(r[f"videos/{key}/file_index"]),
                     )
-                    ep["videos"][cam] = (
+                    ep["videos"][key] = (
                         path,
                         float(r[f"videos/{key}/from_timestamp"]),
                         float(r[f"videos/{key}/to_timestamp"]),
@@ -238,12 +248,10 @@ class LeRobotSource(EpisodeSource):
                 "data_file": self.root / template.format(episode_chunk=chunk, episode_index=idx),
                 "videos": {},
             }
-            for cam, dtype in self._image_dtype.items():
+            for key, dtype in self._visual.items():
                 if dtype == "video":
-                    path = self.root / vtemplate.format(
-                        episode_chunk=chunk, video_key=self._camera_key[cam], episode_index=idx
-                    )
-                    ep["videos"][cam] = (path, 0.0, None)
+                    path = self.root / vtemplate.format(episode_chunk=chunk, video_key=key, episode_index=idx)
+                    ep["videos"][key] = (path, 0.0, None)
             out.append(ep)
         return out, tasks
 
@@ -288,17 +296,17 @@ class LeRobotSource(EpisodeSource):
                     stamps = cols["timestamp"][rows].astype(np.float64)
                     check_finite(stamps, "timestamp", path=path, episode=name)
                     videos = {}
-                    for cam, (vpath, t0, t1) in ep["videos"].items():
+                    for key, (vpath, t0, t1) in ep["videos"].items():
                         if t1 is not None and abs((t1 - t0) * self.fps - n) > 1.0:
                             raise DatasetError(
-                                f"stream lengths disagree: video {self._camera_key[cam]} spans {(t1 - t0) * self.fps:.1f} "
+                                f"stream lengths disagree: video {key} spans {(t1 - t0) * self.fps:.1f} "
                                 f"frames ({t0:.3f}s to {t1:.3f}s), the data has {n}",
                                 path=vpath,
                                 episode=name,
                             )
                         if not vpath.is_file():
                             raise DatasetError("missing video file", path=vpath, episode=name)
-                        videos[cam] = (vpath, t0)
+                        videos[key] = (vpath, t0)
                     result[ep["index"]] = _Ep(
                         index=ep["index"],
                         name=name,
@@ -326,7 +334,7 @@ class LeRobotSource(EpisodeSource):
         cache = self._proc_cache()
         if cache.get("data_path") != path:
             columns = [OBS_STATE, ACTION, *self._tactile_key.values(), *self.extra_features, TASK_INDEX]
-            columns += [self._camera_key[c] for c, d in self._image_dtype.items() if d == "image"]
+            columns += [k for k, d in self._visual.items() if d == "image"]
             try:
                 cache["data"] = pq.read_table(path, columns=columns)
             except Exception as e:
@@ -385,20 +393,28 @@ class LeRobotSource(EpisodeSource):
         pool = cache.get("decoders")
         if pool is None:
             pool = cache["decoders"] = DecoderPool(self.max_open_videos)
-        out = {}
-        for cam in self.cameras:
-            if cam in e.videos:
-                path, t0 = e.videos[cam]
-                try:
-                    out[cam] = pool.get(path).frame_at(t0 + float(e.timestamps[frame]))
-                except DatasetError as err:
-                    raise DatasetError(err.reason, path=path, episode=e.name, frame=frame) from err
-            else:
-                out[cam] = self._png_frame(e, frame, cam)
-        return out
+        return {cam: self._frame(e, frame, key, pool) for cam, key in self._camera_key.items()}
 
-    def _png_frame(self, e: _Ep, frame: int, cam: str) -> np.ndarray:
-        key = self._camera_key[cam]
+    def read_tactile_images(self, ep: int, frame: int) -> dict[str, np.ndarray]:
+        from deco.data.video import DecoderPool
+
+        e = self._episodes[ep]
+        cache = self._proc_cache()
+        pool = cache.get("decoders")
+        if pool is None:
+            pool = cache["decoders"] = DecoderPool(self.max_open_videos)
+        return {s: self._frame(e, frame, key, pool) for s, key in self._tactile_image_key.items()}
+
+    def _frame(self, e: _Ep, frame: int, key: str, pool: Any) -> np.ndarray:
+        if key not in e.videos:
+            return self._png_frame(e, frame, key)
+        path, t0 = e.videos[key]
+        try:
+            return pool.get(path).frame_at(t0 + float(e.timestamps[frame]))
+        except DatasetError as err:
+            raise DatasetError(err.reason, path=path, episode=e.name, frame=frame) from err
+
+    def _png_frame(self, e: _Ep, frame: int, key: str) -> np.ndarray:
         cell = self._data_table(e.data_file)[key][int(e.rows[frame])].as_py()
         data = cell.get("bytes") if isinstance(cell, dict) else None
         if data:

@@ -50,8 +50,9 @@ def parse_key_map(spec: str | Sequence[str] | Mapping[str, str] | None) -> dict[
 
 
 def _sensor_name(rest: str) -> str:
-    name = re.sub(r"^[._]*tactile[._]*", "", rest).strip("._")
-    return name or "tactile"
+    """`tactile_left` -> `left`, `.tactile` -> `tactile`, `s.tactile_depth` -> `depth`."""
+    last = rest.strip("._").rsplit(".", 1)[-1]
+    return re.sub(r"^tactile[._]*", "", last) or "tactile"
 
 
 def map_features(
@@ -116,8 +117,4 @@ def map_features(
             fm.tactile[_sensor_name(key[len(OBS_STATE) :])] = key
         else:
             fm.extras[key] = dict(ft)
-    for name, key in fm.tactile_images.items():
-        fm.unused[key] = (
-            f"tactile images (sensor {name!r}) are recognised but not yet fed to training or conversion"
-        )
     return fm

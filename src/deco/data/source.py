@@ -40,8 +40,9 @@ class EpisodeSource(ABC):
     state_names: Any = None  # the state feature's `names` (a list, or LeRobot's dict form), None = unknown
     action_names: Any = None
     robot_type: str | None = None
-    extra_features: dict[str, dict[str, Any]] = {}  # noqa: RUF012  other numeric features: key -> spec
-    unused_features: dict[str, str] = {}  # noqa: RUF012  features not read: key -> why
+    tactile_images: tuple[str, ...] = ()  # sensors whose tactile is an image (GelSight-like), per frame
+    extra_features: dict[str, dict[str, Any]] = {}  # other numeric features: key -> spec (never mutated)
+    unused_features: dict[str, str] = {}  # features not read: key -> why (readers assign their own)
 
     @property
     def num_episodes(self) -> int:
@@ -73,6 +74,10 @@ class EpisodeSource(ABC):
         `fit` = (height, width) tells the reader the views will be scaled down to that box (keeping the
         aspect ratio for fit_mode "letterbox"); a reader may then decode at a reduced size no smaller
         than needed (JPEG DCT scaling), which is faster and changes the final pixels negligibly."""
+
+    def read_tactile_images(self, ep: int, frame: int) -> dict[str, np.ndarray]:
+        """Tactile images of one frame, uint8 [H,W,3] per sensor of `tactile_images`."""
+        return {}
 
     def episode_extras(self, ep: int) -> dict[str, np.ndarray]:
         """The `extra_features` of episode `ep`, [N, ...] each in its own dtype."""

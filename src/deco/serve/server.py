@@ -311,9 +311,8 @@ class PolicyServer:
                 chunk = check_actions(done.chunk)
             except NonFiniteActionError as err:
                 return _error("NonFiniteAction", str(err))
-            except (
-                Exception
-            ) as err:  # the policy failed on input that passed the checks: report, keep serving
+            except Exception as err:
+                # the policy failed on input that passed the checks: report, keep serving
                 return _error("InferenceError", f"{type(err).__name__}: {err}")
             timing: dict[str, float] = {
                 "infer_ms": (done.end - done.begin) * 1e3,

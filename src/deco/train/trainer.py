@@ -23,6 +23,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from deco.baselines.policies import build_network, make_policy
 from deco.checkpoint import (
+    clear_staging,
     load_model,
     read_checkpoint_config,
     read_json,
@@ -99,20 +100,24 @@ class Trainer:
         src = self.source
         if len(src.cameras) != mcfg.num_views:
             raise ValueError(
-                f"the preset expects {mcfg.num_views} views, the dataset has cameras {list(src.cameras)}"
+                f"the preset expects {mcfg.num_views} views, the dataset has cameras {list(src.cameras)}: "
+                f"train with --set num_views={len(src.cameras)}"
             )
         if (src.state_dim, src.action_dim) != (mcfg.state_dim or src.state_dim, mcfg.action_dim):
             raise ValueError(
                 f"the preset expects state {mcfg.state_dim} / action {mcfg.action_dim}, the dataset has "
-                f"{src.state_dim} / {src.action_dim}"
+                f"{src.state_dim} / {src.action_dim}: train with --set state_dim={src.state_dim} "
+                f"--set action_dim={src.action_dim}"
             )
         if mcfg.num_tasks and max(src.episode_tasks, default=0) >= mcfg.num_tasks:
             raise ValueError(
-                f"the dataset has task index {max(src.episode_tasks)}, the preset embeds {mcfg.num_tasks} tasks"
+                f"the dataset has task index {max(src.episode_tasks)}, the preset embeds {mcfg.num_tasks} "
+                f"tasks: train with --set num_tasks={max(src.episode_tasks) + 1}"
             )
         if mcfg.uses_tactile and len(src.tactile_sensors) != mcfg.tactile_sensors:
             raise ValueError(
-                f"the preset needs {mcfg.tactile_sensors} tactile sensors, the dataset has {list(src.tactile_sensors)}"
+                f"the preset needs {mcfg.tactile_sensors} tactile sensors, the dataset has "
+                f"{list(src.tactile_sensors)}: train with --set tactile_sensors={len(src.tactile_sensors)}"
             )
         self.train_eps, self.val_eps = split_episodes(src.num_episodes, cfg.val_fraction, seed=cfg.seed + 42)
         kw = dict(image_size=mcfg.image_size, resize=cfg.resize, seed=cfg.seed, obs_horizon=mcfg.obs_horizon)
@@ -263,8 +268,7 @@ class Trainer:
         if self.world.is_main:
             path = self.ckpt_dir / f"step_{self.step:07d}"
             ts = self.ckpt_dir / f".training_state_{self.step:07d}.tmp"
-            for stale in self.ckpt_dir.glob(".training_state_*.tmp"):  # left by killed runs, or this step's
-                shutil.rmtree(stale, ignore_errors=True)
+            clear_staging(self.ckpt_dir)  # what killed saves left: staged steps and training states
             save_training_state(
                 ts,
                 weights=self.model.state_dict(),

@@ -10,9 +10,11 @@ each episode and only the pads reveal it:
   episode fails ("jammed"), so "always press hard" fails;
 - every lid looks the same, and a latched lid looks exactly like a pressed one: the latch makes no
   visible change while the hand is on the lid. The pads feel the spring on the way down (a stiff lid
-  pushes back harder), so a touch policy knows how hard to press before it reaches the stop; a camera or
-  the joint encoders do not (the arm's position servo is stiff: its tracking error under these loads is
-  a few milliradians, within what it is while moving freely).
+  pushes back harder), so a touch policy knows how hard to press before it reaches the stop. A camera
+  does not, and the joint encoders say where the arm is, not how hard it pushes: the position servo
+  deflects by a few milliradians under these loads (0.003-0.008 rad at 5-35 N), and a policy observes
+  the measured positions, not the commands they lag behind. The blind expert (deco.sim.experts.blind)
+  reads neither the pads nor that deflection.
 
 Released without the latch, the lid springs back up (visible) and may be pressed again. Randomised: the
 box's position, the spring's stiffness. Stages: the lid is down on its stop, the latch has engaged, the
