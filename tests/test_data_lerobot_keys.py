@@ -210,3 +210,47 @@ def test_two_dimensional_taxel_grids_and_tactile_in_plural_states():
         }
     )
     assert fm.tactile == {"depth": "observation.states.tactile_depth", "left": "observation.tactile.left"}
+
+
+def test_train_maps_camera_keys_of_a_foreign_dataset(tmp_path):
+    """`deco train --camera-keys` reaches the reader: one camera of the foreign dataset is left out, the other
+    becomes the view, so a one-view preset trains on it and the run records the mapping for --resume."""
+    root = tmp_path / "foreign"
+    write_foreign(root)
+    out = tmp_path / "run"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [
+        sys.executable,
+        "-m",
+        "deco",
+        "train",
+        "--preset",
+        "debug",
+        "--data",
+        str(root),
+        "--out",
+        str(out),
+        "--steps",
+        "1",
+        "--set",
+        "num_views=1",
+        "--set",
+        "num_tasks=1",
+        "--set",
+        "augment=false",
+        "--set",
+        "num_workers=0",
+        "--no-progress",
+        "--device",
+        "cpu",
+        "--camera-keys",
+        "observation.images.wrist=left",
+        "--tactile-keys",
+        "observation.state.tactile_left=left",
+    ]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["camera_keys"] == "observation.images.wrist=left"
+    ckpt = json.loads(next((out / "checkpoints").glob("step_*/config.json")).read_text())
+    assert ckpt["data"]["cameras"] == ["left"]

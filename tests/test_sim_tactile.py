@@ -62,18 +62,27 @@ def test_scripted_grasp_raises_contacting_pads_and_leaves_the_rest_at_zero(grasp
 
 
 def test_pressing_harder_reads_higher():
+    """The pads follow the force the hand puts on the lid: its spring plus what its stop takes."""
+    from deco.sim.tasks.lid_press import SPRING_PRELOAD
+
     env = DecoSimEnv("lid_press", render=False)
     expert = make_expert(env)
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=4)
     expert.reset()
-    forces = []
-    for _ in range(75):
-        obs, *_ = env.step(expert.select_action(obs))
-        forces.append(float(obs[tactile_key("right")].sum()) / GAIN)
+    task, pads, true = env.task, [], []
+    for _ in range(140):
+        obs, _, terminated, truncated, _ = env.step(expert.select_action(obs))
+        felt = float(obs[tactile_key("right")].sum()) / GAIN
+        if felt > 0:
+            spring = env.model.jnt_stiffness[task.joint] * (SPRING_PRELOAD - env.data.qpos[task.qadr])
+            pads.append(felt)
+            true.append(spring + task.stop_force(env.data))
+        if terminated or truncated:
+            break
     env.close()
-    # The expert presses until its pads feel 24 N; the palm pad must have carried most of it.
-    assert max(forces) >= 20
-    assert 5 < forces[forces.index(max(forces)) - 8] < max(forces)
+    pads, true = np.array(pads), np.array(true)
+    assert len(pads) > 20 and np.corrcoef(pads, true)[0, 1] > 0.9
+    assert 0.5 < pads.max() / true.max() < 1.3
 
 
 def test_hull_distance():

@@ -25,6 +25,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, help="peak learning rate")
     p.add_argument("--num-workers", type=int, help="DataLoader workers per process")
     p.add_argument("--skip-bad", action="store_true", help="skip and report bad episodes")
+    from deco.data.commands import add_key_arguments
+
+    add_key_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--set",
@@ -56,6 +59,7 @@ def build_spec(args: argparse.Namespace):
         train, data = train_config_from_dict(saved["train"]), args.data or saved["data"]
         steps, init_from = args.steps or saved["steps"], saved.get("init_from")
         out = run
+        keys = {k: getattr(args, k, None) or saved.get(k) for k in ("camera_keys", "tactile_keys")}
     else:
         if not args.preset or not args.data:
             raise ValueError("--preset and --data are required (or --resume RUN_DIR)")
@@ -63,6 +67,7 @@ def build_spec(args: argparse.Namespace):
         preset, model, train, data = p.name, p.model, p.train, args.data
         steps, init_from = args.steps, args.init_from
         out = Path(args.out or f"runs/{p.name}")
+        keys = {k: getattr(args, k, None) for k in ("camera_keys", "tactile_keys")}
     model_fields = {f.name for f in dataclasses.fields(model)}  # DECO's ModelConfig or a baseline's
     train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
     m_sets = [s for s in args.set if s.partition("=")[0] in model_fields]
@@ -86,6 +91,7 @@ def build_spec(args: argparse.Namespace):
         device=args.device,
         skip_bad=args.skip_bad,
         progress=not args.no_progress,
+        **keys,
     )
 
 

@@ -56,6 +56,8 @@ class RunSpec:
     resume: bool = False  # continue the run in `out` from its latest checkpoint
     device: str = "auto"  # auto | cpu | cuda
     skip_bad: bool = False  # skip and report bad episodes instead of failing
+    camera_keys: str | None = None  # LeRobot features read as cameras, KEY[=NAME],... (None: the defaults)
+    tactile_keys: str | None = None  # LeRobot features read as tactile sensors, KEY[=NAME],...
     progress: bool = True  # show a progress bar
 
 
@@ -96,8 +98,13 @@ class Trainer:
         from deco.data.stats import compute_stats
 
         spec, cfg, mcfg = self.spec, self.cfg, self.spec.model
-        self.source = open_dataset(spec.data, skip_bad=spec.skip_bad)
+        keys = {
+            k: v for k, v in (("camera_keys", spec.camera_keys), ("tactile_keys", spec.tactile_keys)) if v
+        }
+        self.source = open_dataset(spec.data, skip_bad=spec.skip_bad, **keys)
         src = self.source
+        # Tactile images (GelSight-like) are sensors of their own kind; taxel presets count taxel arrays.
+        tactile = src.tactile_images if mcfg.tactile == "images" else src.tactile_sensors
         if len(src.cameras) != mcfg.num_views:
             raise ValueError(
                 f"the preset expects {mcfg.num_views} views, the dataset has cameras {list(src.cameras)}: "
@@ -114,13 +121,15 @@ class Trainer:
                 f"the dataset has task index {max(src.episode_tasks)}, the preset embeds {mcfg.num_tasks} "
                 f"tasks: train with --set num_tasks={max(src.episode_tasks) + 1}"
             )
-        if mcfg.uses_tactile and len(src.tactile_sensors) != mcfg.tactile_sensors:
+        if mcfg.uses_tactile and len(tactile) != mcfg.tactile_sensors:
             raise ValueError(
-                f"the preset needs {mcfg.tactile_sensors} tactile sensors, the dataset has "
-                f"{list(src.tactile_sensors)}: train with --set tactile_sensors={len(src.tactile_sensors)}"
+                f"the preset needs {mcfg.tactile_sensors} tactile sensors ({mcfg.tactile}), the dataset has "
+                f"{list(tactile)}: train with --set tactile_sensors={len(tactile)}"
             )
         self.train_eps, self.val_eps = split_episodes(src.num_episodes, cfg.val_fraction, seed=cfg.seed + 42)
         kw = dict(image_size=mcfg.image_size, resize=cfg.resize, seed=cfg.seed, obs_horizon=mcfg.obs_horizon)
+        if mcfg.tactile == "images":
+            kw["tactile_image_size"] = mcfg.tactile_image_size
         self.train_set = ChunkDataset(src, self.train_eps, mcfg.chunk_size, augment=cfg.augment, **kw)
         self.val_set = (
             ChunkDataset(src, self.val_eps, mcfg.chunk_size, augment=False, **kw) if self.val_eps else None
@@ -163,7 +172,9 @@ class Trainer:
         self._model()
         self._data()
         spec, cfg, w = self.spec, self.cfg, self.world
-        cams, sensors = self.source.cameras, self.source.tactile_sensors
+        cams = self.source.cameras
+        images = self.spec.model.tactile == "images"
+        sensors = self.source.tactile_images if images else self.source.tactile_sensors
         self.policy = make_policy(
             self.model,
             self.stats,
@@ -234,6 +245,8 @@ class Trainer:
             "model": to_dict(spec.model),
             "train": to_dict(self.cfg),
             "data": spec.data,
+            "camera_keys": spec.camera_keys,
+            "tactile_keys": spec.tactile_keys,
             "init_from": spec.init_from,
             "steps": self.total_steps,
             "world_size": self.world.size,
@@ -248,7 +261,10 @@ class Trainer:
         src = self.source
         return {
             "cameras": list(src.cameras),
-            "tactile_sensors": list(src.tactile_sensors),
+            "tactile_sensors": list(
+                src.tactile_images if self.spec.model.tactile == "images" else src.tactile_sensors
+            ),
+            "tactile_images": list(src.tactile_images),
             "fps": src.fps,
             "resize": self.cfg.resize,
             "task_names": list(src.task_names),

@@ -167,6 +167,17 @@ class ScriptedExpert:
                     self.hand[side] = h
             yield self.action.copy()
 
+    def approach_from_above(
+        self, centre: np.ndarray, top: float, side: str = "right"
+    ) -> Iterator[np.ndarray]:
+        """Lift the flat hand to 6 cm above `top`, then bring the palm down-facing over `centre` (x, y)."""
+        above = np.array([centre[0] - 0.01, centre[1], top + 0.06])  # fingers stay on the object's face
+        start = self.pose[side][0]
+        lift = {side: (np.array([start[0], start[1], above[2]]), PALM_DOWN), f"{side}_hand": HAND_FLAT}
+        yield from self.move(10, **lift)
+        yield from self.move(20, **{side: (above, PALM_DOWN)})
+        return above
+
     def hold(self, steps: int) -> Iterator[np.ndarray]:
         for _ in range(steps):
             yield self.action.copy()

@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, hand_force
+from deco.sim.experts.base import PALM_DOWN, ScriptedExpert, hand_force
 from deco.sim.tasks.lid_press import LATCH_BAND, LID_TRAVEL, SPRING_PRELOAD, LidPress
 
 TRAVEL_STEP = 0.0008  # m per control step while the lid travels to its stop
@@ -39,15 +39,7 @@ class LidPressExpert(ScriptedExpert):
     def script(self) -> Iterator[np.ndarray]:
         task: LidPress = self.env.task
         d = self.env.data
-        centre = d.xpos[task.lid].copy()
-        centre[0] -= 0.01  # the palm's centre a little behind the lid's: the fingers stay on the lid
-        above = centre.copy()
-        above[2] = task.lid_top(d) + 0.06
-        start = self.pose["right"][0]
-        yield from self.move(
-            10, right=(np.array([start[0], start[1], above[2]]), PALM_DOWN), right_hand=HAND_FLAT
-        )
-        yield from self.move(20, right=(above, PALM_DOWN))
+        above = yield from self.approach_from_above(d.xpos[task.lid], task.lid_top(d))
         scale = 1.0
         for _attempt in range(ATTEMPTS):
             touch = above.copy()

@@ -12,7 +12,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, hand_force
+from deco.sim.experts.base import PALM_DOWN, ScriptedExpert, hand_force
 from deco.sim.tasks.plug_insert import PlugInsert
 
 PUSH_STEP = 0.0006  # m per control step while pushing
@@ -29,15 +29,7 @@ class PlugInsertExpert(ScriptedExpert):
     def script(self) -> Iterator[np.ndarray]:
         task: PlugInsert = self.env.task
         d = self.env.data
-        centre = d.xpos[task.plug].copy()
-        centre[0] -= 0.01  # the palm's centre a little behind the cap's: the fingers stay on it
-        above = centre.copy()
-        above[2] = task.cap_top(d) + 0.06
-        start = self.pose["right"][0]
-        yield from self.move(
-            10, right=(np.array([start[0], start[1], above[2]]), PALM_DOWN), right_hand=HAND_FLAT
-        )
-        yield from self.move(20, right=(above, PALM_DOWN))
+        above = yield from self.approach_from_above(d.xpos[task.plug], task.cap_top(d))
         touch = above.copy()
         touch[2] = task.cap_top(d) + 0.012
         yield from self.move(15, right=(touch, PALM_DOWN))

@@ -132,3 +132,18 @@ def place_clear(
         if not touching(model, data, tree, clear_of):
             return
     raise RuntimeError(f"no place for body {model.body(body).name!r} clear of the robot in {tries} tries")
+
+
+def lower_limit_force(
+    data: mujoco.MjData, joint: int, qadr: int, lower: float, within: float = 0.0005
+) -> float:
+    """Force (N) a slide joint's lower limit takes now (0 unless the joint is within `within` of it).
+
+    A joint limit in MuJoCo is one constraint row for whichever side is active; checking the position keeps
+    the upper side (a rest, a latch holding against a spring) out of it.
+    """
+    if data.qpos[qadr] > lower + within:
+        return 0.0
+    n = data.nefc
+    mask = (data.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT) & (data.efc_id[:n] == joint)
+    return float(data.efc_force[:n][mask].sum())

@@ -27,7 +27,16 @@ import mujoco
 import numpy as np
 
 from deco.sim.robot import WORLD_COLLISION, fmt_vec
-from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, subtree_bodies, touching
+from deco.sim.tasks.base import (
+    Task,
+    TaskStatus,
+    body_id,
+    joint_id,
+    lower_limit_force,
+    place_clear,
+    subtree_bodies,
+    touching,
+)
 
 HOUSING_HALF = (0.07, 0.07, 0.03)
 LID_HALF = (0.065, 0.065, 0.006)
@@ -97,13 +106,7 @@ class LidPress(Task):
 
     def stop_force(self, data: mujoco.MjData) -> float:
         """Force (N) the lid's stop takes now: how hard the lid is pressed beyond its spring."""
-        if data.qpos[self.qadr] > -LID_TRAVEL + 0.0005:
-            return 0.0  # off the stop: any limit force is the latch holding the lid against its spring
-        n = data.nefc
-        mask = (data.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT) & (
-            data.efc_id[:n] == self.joint
-        )
-        return float(data.efc_force[:n][mask].sum())
+        return lower_limit_force(data, self.joint, self.qadr, -LID_TRAVEL)
 
     def lid_down(self, data: mujoco.MjData) -> bool:
         return bool(data.qpos[self.qadr] < -LID_TRAVEL + AT_STOP)

@@ -17,7 +17,16 @@ import mujoco
 import numpy as np
 
 from deco.sim.robot import WORLD_COLLISION, fmt_vec
-from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, subtree_bodies, touching
+from deco.sim.tasks.base import (
+    Task,
+    TaskStatus,
+    body_id,
+    joint_id,
+    lower_limit_force,
+    place_clear,
+    subtree_bodies,
+    touching,
+)
 
 SOCKET_HALF = (0.05, 0.05, 0.02)
 PLUG_HALF = (0.018, 0.018, 0.02)  # the plug's shank, inside the socket
@@ -87,13 +96,7 @@ class PlugInsert(Task):
 
     def seat_force(self, data: mujoco.MjData) -> float:
         """Force (N) the seat takes now (the joint's lower limit), beyond friction and weight."""
-        if self.travel(data) < self.seat_depth - 0.0005:
-            return 0.0  # off the seat: any limit force is the plug's top rest
-        n = data.nefc
-        mask = (data.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT) & (
-            data.efc_id[:n] == self.joint
-        )
-        return float(data.efc_force[:n][mask].sum())
+        return lower_limit_force(data, self.joint, self.qadr, -self.seat_depth)
 
     def travel(self, data: mujoco.MjData) -> float:
         return float(-data.qpos[self.qadr])
