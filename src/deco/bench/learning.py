@@ -406,7 +406,11 @@ def readme_json(results: dict) -> dict:
     commits = sorted({r["eval"].get("commit", "unknown") for r in results["rows"] if r["eval"]})
     m = results["machine"]
     columns = ["policy", "task", "success", "Wilson 95%", "stages reached", "trainable params", "train CPU"]
-    table = results_table(results).splitlines()[2:]
+    ran = {
+        **results,
+        "rows": [r for r in results["rows"] if r["eval"] is not None],
+    }  # cells not run: left out
+    table = results_table(ran).splitlines()[2:]
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in table]
     return {
         "commit": ", ".join(commits) or "unknown",
