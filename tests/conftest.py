@@ -1,5 +1,4 @@
 import os
-
 import tempfile  # noqa: E402
 
 os.environ.setdefault("MUJOCO_GL", "egl")

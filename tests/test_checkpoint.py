@@ -74,7 +74,11 @@ def _run(*args):
 def test_import_reference_round_trip_and_rejection(tmp_path):
     model = _model("debug-p", seed=3)
     ref = export_reference_state_dict(model)
-    assert "mmattn.0.img_bais.linear.weight" in ref and "pos_tac_embedd.1.weight" in ref and "gated.weight" in ref
+    assert (
+        "mmattn.0.img_bais.linear.weight" in ref
+        and "pos_tac_embedd.1.weight" in ref
+        and "gated.weight" in ref
+    )
     torch.save({"model": ref}, tmp_path / "best.pth")
     (tmp_path / "stats.json").write_text(json.dumps(identity_stats()))
     r = _run(

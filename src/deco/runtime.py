@@ -229,7 +229,9 @@ class PolicyRuntime:
             raise ValueError(f"action_stride must be >= 1, got {action_stride}")
         plan_len = len(range(0, cfg.chunk_size, action_stride))  # actions of one chunk at this stride
         if temporal_ensemble_coeff is None and n_action_steps is None:
-            temporal_ensemble_coeff = getattr(net, "temporal_ensemble_coeff", None)  # the policy's default (ACT)
+            temporal_ensemble_coeff = getattr(
+                net, "temporal_ensemble_coeff", None
+            )  # the policy's default (ACT)
         if temporal_ensemble_coeff is not None:
             if n_action_steps not in (None, 1):
                 raise ValueError(

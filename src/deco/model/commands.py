@@ -81,7 +81,9 @@ def _info(args: argparse.Namespace) -> int:
         f"parameters  {info['total_params']:,} total, {info['trainable_params']:,} trainable ({info['stage']} stage)"
     )
     if info["unused_params"]:
-        print(f"            {info['unused_params']:,} in the last block's image stream are kept but never run")
+        print(
+            f"            {info['unused_params']:,} in the last block's image stream are kept but never run"
+        )
     print(
         f"tokens      image {t['image']} ({t['image_per_view']} per view), action {t['action']}, "
         f"tactile {t['tactile']}, state {t['state']}"
