@@ -6,37 +6,14 @@ import sys
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
 
 
-def _quickstart(out, *extra):
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "deco",
-            "quickstart",
-            "--out",
-            str(out),
-            "--preset",
-            "debug",
-            "--tasks",
-            "lid_press",
-            "--demos",
-            "1",
-            "--vision-steps",
-            "2",
-            "--plugin-steps",
-            "2",
-            "--eval-episodes",
-            "1",
-            "--image-size",
-            "64",
-            "64",
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        env=ENV,
-        timeout=600,
-    )
+def _command(out, vision_steps=2):
+    args = ["quickstart", "--out", str(out), "--preset", "debug", "--tasks", "lid_press", "--demos", "1"]
+    args += ["--vision-steps", str(vision_steps), "--plugin-steps", "2", "--eval-episodes", "1"]
+    return [sys.executable, "-m", "deco", *args, "--image-size", "64", "64"]
+
+
+def _quickstart(out):
+    return subprocess.run(_command(out), capture_output=True, text=True, env=ENV, timeout=600)
 
 
 def test_quickstart_pipeline_at_toy_size_through_the_cli(tmp_path):
@@ -73,29 +50,7 @@ def test_interrupted_quickstart_stops_as_a_whole_and_resumes(tmp_path):
     import time
 
     out = tmp_path / "qs"
-    cmd = [
-        sys.executable,
-        "-m",
-        "deco",
-        "quickstart",
-        "--out",
-        str(out),
-        "--preset",
-        "debug",
-        "--tasks",
-        "lid_press",
-        "--demos",
-        "1",
-        "--vision-steps",
-        "400",
-        "--plugin-steps",
-        "2",
-        "--eval-episodes",
-        "1",
-        "--image-size",
-        "64",
-        "64",
-    ]
+    cmd = _command(out, vision_steps=400)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
     deadline = time.time() + 300
     while time.time() < deadline and not (out / "runs" / "DECO" / "metrics.jsonl").is_file():
