@@ -259,3 +259,13 @@ def test_checkpoint_serve_and_eval_round_trip(sim_demos, tmp_path, name):
     assert main([*args, "--n-videos", "0", "--out", str(report)]) == 0
     (episode,) = json.loads((report / "eval_info.json").read_text())["episodes"]
     assert episode["error"] is None and episode["steps"] == 2, episode
+
+
+@pytest.mark.parametrize("name", ["debug-dp", "debug-act"])
+def test_baselines_bound_the_sampler_steps_like_deco(name):
+    """A checkpoint's num_steps sets the cost of every request: baselines refuse 10**7 as DECO does."""
+    from helpers import identity_stats
+
+    model = build_network(get_preset(name).model)
+    with pytest.raises(ValueError, match="num_steps must be an integer"):
+        make_policy(model, identity_stats(), num_steps=10**7)

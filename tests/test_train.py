@@ -304,37 +304,11 @@ def test_sigkill_while_checkpointing_leaves_the_previous_checkpoint_loadable(dat
 
 
 def test_shape_mismatch_names_the_set_keys_that_fix_it(dataset, tmp_path):
-    r = deco(
-        "train",
-        "--preset",
-        "debug",
-        "--data",
-        str(dataset),
-        "--out",
-        str(tmp_path / "x"),
-        "--steps",
-        "1",
-        "--set",
-        "num_views=3",
-        "--set",
-        "num_tasks=1",
-        *FAST,
-        check=False,
-    )
-    assert r.returncode == 2 and "--set num_views=2" in r.stderr, r.stderr[-2000:]
-    r = deco(
-        "train",
-        "--preset",
-        "debug",
-        "--data",
-        str(dataset),
-        "--out",
-        str(tmp_path / "y"),
-        "--steps",
-        "1",
-        "--set",
-        "num_tasks=1",
-        *FAST,
-        check=False,
-    )
-    assert r.returncode == 2 and "--set num_tasks=2" in r.stderr, r.stderr[-2000:]
+    for sets, hint in (
+        (["num_views=3", "num_tasks=1"], "--set num_views=2"),
+        (["num_tasks=1"], "--set num_tasks=2"),
+    ):
+        args = [a for kv in sets for a in ("--set", kv)]
+        run = ["train", "--preset", "debug", "--data", str(dataset), "--out", str(tmp_path / hint[6:15])]
+        r = deco(*run, "--steps", "1", *args, *FAST, check=False)
+        assert r.returncode == 2 and hint in r.stderr, r.stderr[-2000:]

@@ -42,6 +42,21 @@ MAX_NUM_STEPS = 100  # Euler steps per chunk; the reference uses 5
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
+def check_policy_args(
+    cfg: Any, cameras: Sequence[str], tactile_sensors: Sequence[str], num_steps: int, schedule: str
+) -> None:
+    """What every policy (DECO, DP, ACT) checks of its inputs and sampler settings."""
+    if len(cameras) != cfg.num_views:
+        raise ValueError(f"model has {cfg.num_views} views, got cameras {list(cameras)}")
+    if cfg.uses_tactile and len(tactile_sensors) != cfg.tactile_sensors:
+        raise ValueError(f"model has {cfg.tactile_sensors} tactile sensors, got {list(tactile_sensors)}")
+    if schedule not in ("shifted", "uniform"):
+        raise ValueError(f"unknown schedule {schedule!r}; choose 'shifted' or 'uniform'")
+    if type(num_steps) is not int or not 1 <= num_steps <= MAX_NUM_STEPS:  # bool is not a count
+        # a checkpoint's train.num_steps sets the cost of every request: bound it
+        raise ValueError(f"num_steps must be an integer in [1, {MAX_NUM_STEPS}], got {num_steps!r}")
+
+
 class DecoPolicy(nn.Module):
     def __init__(
         self,
@@ -56,15 +71,7 @@ class DecoPolicy(nn.Module):
     ) -> None:
         super().__init__()
         cfg = model.cfg
-        if len(cameras) != cfg.num_views:
-            raise ValueError(f"model has {cfg.num_views} views, got cameras {list(cameras)}")
-        if cfg.uses_tactile and len(tactile_sensors) != cfg.tactile_sensors:
-            raise ValueError(f"model has {cfg.tactile_sensors} tactile sensors, got {list(tactile_sensors)}")
-        if schedule not in ("shifted", "uniform"):
-            raise ValueError(f"unknown schedule {schedule!r}; choose 'shifted' or 'uniform'")
-        if type(num_steps) is not int or not 1 <= num_steps <= MAX_NUM_STEPS:  # bool is not a count
-            # a checkpoint's train.num_steps sets the cost of every request: bound it
-            raise ValueError(f"num_steps must be an integer in [1, {MAX_NUM_STEPS}], got {num_steps!r}")
+        check_policy_args(cfg, cameras, tactile_sensors, num_steps, schedule)
         self.model = model
         self.cameras = tuple(cameras)
         self.tactile_sensors = tuple(tactile_sensors) if cfg.uses_tactile else ()

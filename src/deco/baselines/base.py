@@ -17,7 +17,7 @@ from torch import Tensor, nn
 
 from deco.constants import CAMERAS, OBS_STATE, TACTILE_SENSORS, TASK_INDEX, image_key, tactile_key
 from deco.data.normalize import Normalizer
-from deco.policy import IMAGENET_MEAN, IMAGENET_STD
+from deco.policy import IMAGENET_MEAN, IMAGENET_STD, check_policy_args
 
 
 class BaselinePolicy(nn.Module):
@@ -38,14 +38,7 @@ class BaselinePolicy(nn.Module):
     ) -> None:
         super().__init__()
         cfg = model.cfg
-        if len(cameras) != cfg.num_views:
-            raise ValueError(f"model has {cfg.num_views} views, got cameras {list(cameras)}")
-        if cfg.uses_tactile and len(tactile_sensors) != cfg.tactile_sensors:
-            raise ValueError(f"model has {cfg.tactile_sensors} tactile sensors, got {list(tactile_sensors)}")
-        if schedule not in ("shifted", "uniform"):
-            raise ValueError(f"unknown schedule {schedule!r}; choose 'shifted' or 'uniform'")
-        if num_steps < 1:
-            raise ValueError(f"num_steps must be >= 1, got {num_steps}")
+        check_policy_args(cfg, cameras, tactile_sensors, num_steps, schedule)
         self.model = model
         self.cameras = tuple(cameras)
         self.tactile_sensors = tuple(tactile_sensors) if cfg.uses_tactile else ()
