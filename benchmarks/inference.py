@@ -2,19 +2,29 @@
 
     python benchmarks/inference.py                       # deco and deco-p, batch 1 and 8, CPU (+ CUDA)
     python benchmarks/inference.py --presets deco --batches 1 --repeats 20
+    python benchmarks/inference.py --presets debug --backends torch onnxruntime
 
-Random weights (no download); the same numerics as a trained model. fp32 on the CPU; on CUDA fp32 and
-bf16 autocast.
+Random weights (no download); the same numerics as a trained model. What init zeroes (the action head,
+the adapters' up-projections, the tactile values) is randomised too, so that every action depends on every
+part of the network and the max action difference between backends measures all of it. fp32 on the CPU;
+on CUDA fp32 and bf16 autocast. Backends (CPU, DECO presets): eager torch and onnxruntime (the policy
+exported with `deco.backends.onnx_export`, the export's time printed once per preset); each backend line
+gives the max |action - eager fp32 action| over the timed chunks for the same noise, and its speed-up.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
+import numpy as np
 import torch
 
+from deco.backends import BACKENDS
 from deco.baselines.policies import build_network, make_policy
 from deco.config import get_preset
 
@@ -49,10 +59,26 @@ def batch_for(cfg, b: int) -> dict:
     return batch
 
 
+def wake(policy: torch.nn.Module, seed: int = 0) -> None:
+    """Randomise the parameters init left at zero (see the module docstring)."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in policy.parameters():
+            if not p.any():
+                p.copy_(torch.randn(p.shape, generator=g) * 0.05)
+
+
+def default_backends() -> list[str]:
+    """torch, and onnxruntime when it (and onnx, for the export) can be imported."""
+    have_ort = all(importlib.util.find_spec(m) is not None for m in ("onnx", "onnxruntime"))
+    return ["torch", "onnxruntime"] if have_ort else ["torch"]
+
+
 def time_chunks(
-    policy: torch.nn.Module, batch: dict, repeats: int, device: torch.device, autocast: bool
-) -> float:
-    times = []
+    policy, batch: dict, repeats: int, device: torch.device, autocast: bool
+) -> tuple[float, list[np.ndarray]]:
+    """Median ms per chunk over `repeats` (after 2 warm-ups), and the timed chunks (chunk i from seed i)."""
+    times, chunks = [], []
     ctx = (
         torch.autocast(device.type, dtype=torch.bfloat16)
         if autocast
@@ -63,12 +89,27 @@ def time_chunks(
             if device.type == "cuda":
                 torch.cuda.synchronize()
             t0 = time.perf_counter()
-            policy.predict_action_chunk(batch, generator=torch.Generator().manual_seed(i))
+            chunk = policy.predict_action_chunk(batch, generator=torch.Generator().manual_seed(i))
             if device.type == "cuda":
                 torch.cuda.synchronize()
             if i >= 2:  # warm-up
                 times.append(1e3 * (time.perf_counter() - t0))
-    return statistics.median(times)
+                chunks.append(chunk.float().cpu().numpy())
+    return statistics.median(times), chunks
+
+
+def max_diff(chunks: list[np.ndarray], reference: list[np.ndarray]) -> float:
+    return max(float(np.abs(a - r).max()) for a, r in zip(chunks, reference))
+
+
+def export_onnx(policy: torch.nn.Module, folder: Path):
+    """The policy exported to `folder` and loaded on ONNX Runtime, and the seconds that took."""
+    from deco.backends.onnx_export import export_policy
+    from deco.backends.ort import OnnxPolicy
+
+    t0 = time.perf_counter()
+    export_policy(policy, folder)
+    return OnnxPolicy(folder), time.perf_counter() - t0
 
 
 def main() -> None:
@@ -77,8 +118,15 @@ def main() -> None:
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 8])
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--devices", nargs="+", default=["cpu"] + (["cuda"] if torch.cuda.is_available() else []))
+    ap.add_argument(
+        "--backends",
+        nargs="+",
+        choices=BACKENDS,
+        default=default_backends(),
+        help="CPU backends to time (default: torch, and onnxruntime when installed)",
+    )
     args = ap.parse_args()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads (onnxruntime uses as many)")
     for dev_name in args.devices:
         device = torch.device(dev_name)
         label = torch.cuda.get_device_name() if device.type == "cuda" else "cpu"
@@ -88,15 +136,37 @@ def main() -> None:
             policy = make_policy(
                 build_network(cfg), stats_for(cfg), num_steps=get_preset(name).train.num_steps
             )
+            wake(policy)
             policy = policy.to(device).eval()
+            ort, tmp = None, None
+            if "onnxruntime" in args.backends and device.type == "cpu" and cfg.policy == "deco":
+                tmp = tempfile.TemporaryDirectory(prefix="deco-onnx-")
+                ort, secs = export_onnx(policy, Path(tmp.name) / name)
+                print(f"{label:>10s} {name:14s} onnxruntime: exported and loaded in {secs:.1f} s")
             for b in args.batches:
+                batch = batch_for(cfg, b)
                 modes = [False, True] if device.type == "cuda" else [False]
-                for ac in modes:
-                    ms = time_chunks(policy, batch_for(cfg, b), args.repeats, device, ac)
-                    prec = "bf16" if ac else "fp32"
+                eager_ms, eager = time_chunks(policy, batch, args.repeats, device, False)
+                if "torch" in args.backends:
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} {prec}: {ms:8.1f} ms per chunk (median of {args.repeats})"
+                        f"{label:>10s} {name:14s} batch {b:2d} fp32 torch      : {eager_ms:8.1f} ms per chunk "
+                        f"(median of {args.repeats})"
                     )
+                for ac in modes[1:]:  # bf16 autocast, against the same noise in eager fp32
+                    ms, chunks = time_chunks(policy, batch, args.repeats, device, ac)
+                    print(
+                        f"{label:>10s} {name:14s} batch {b:2d} bf16 torch      : {ms:8.1f} ms per chunk "
+                        f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}"
+                    )
+                if ort is not None:
+                    ms, chunks = time_chunks(ort, batch, args.repeats, torch.device("cpu"), False)
+                    print(
+                        f"{label:>10s} {name:14s} batch {b:2d} fp32 onnxruntime: {ms:8.1f} ms per chunk "
+                        f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}, "
+                        f"{eager_ms / ms:.2f}x eager"
+                    )
+            if tmp is not None:
+                tmp.cleanup()
 
 
 if __name__ == "__main__":

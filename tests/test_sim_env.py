@@ -89,3 +89,24 @@ def test_registry_holds_real_tasks_and_suggests_names():
         assert task.max_steps <= 400 and len(task.stages) >= 2
     with pytest.raises(KeyError, match="did you mean 'lid_press'"):
         get_task("lid_pres")
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_cameras_see_the_scene_not_the_empty_background(task):
+    """The head looks down far enough that every pixel of both views shows a geom (table, floor, arms,
+    objects): no band of empty background, and the task's objects are in view."""
+    import mujoco
+
+    with DecoSimEnv(task, image_size=(48, 64), render=True) as e:
+        e.reset(seed=0)
+        r = mujoco.Renderer(e.model, 48, 64)
+        r.enable_segmentation_rendering()
+        try:
+            for cam in CAMERAS:
+                r.update_scene(e.data, camera=cam)
+                geom = r.render()[..., 0]
+                assert (geom < 0).mean() < 0.01, f"{cam}: {(geom < 0).mean():.0%} empty background"
+                table = e.model.geom("table").id
+                assert (geom == table).mean() > 0.4
+        finally:
+            r.close()

@@ -21,6 +21,7 @@ _AREAS = (
     "deco.eval.commands",
     "deco.quickstart",
     "deco.bench.commands",
+    "deco.backends.commands",
 )
 
 

@@ -18,12 +18,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from deco.bench.learning import TASKS, PolicySpec, Recipe
+from deco.bench.learning import TASKS, Recipe
 
-QUICK = Recipe(
-    tasks=TASKS,
-    policies=(PolicySpec("DECO", "sim-small", 1000), PolicySpec("DECO.p", "sim-small-p", 500, base="DECO")),
-)
+# The benchmark's own DECO and DECO.p cells, so a quickstart run is a part of `deco bench learning`.
+QUICK = Recipe(tasks=TASKS, policies=tuple(p for p in Recipe().policies if p.name in ("DECO", "DECO.p")))
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:

@@ -281,15 +281,34 @@ class PolicyRuntime:
         temporal_ensemble_coeff: float | None = None,
         seed: int | None = None,
         range_tolerance: float | None = RANGE_TOLERANCE,
+        backend: str = "torch",
     ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
-        n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50."""
+        n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50. backend
+        "onnxruntime" runs a DECO checkpoint exported to ONNX (exported into a cache at the first load), or
+        an exported folder (`deco export`), on the CPU; see deco.backends."""
+        from deco.backends import check_backend
         from deco.checkpoint import read_json
 
-        net = load_policy(path, adapter=adapter, device=device)  # DECO, DP or ACT
+        if check_backend(backend) == "onnxruntime":
+            if torch.device(device).type != "cpu":
+                raise ValueError(f"the onnxruntime backend runs on the CPU, got device {str(device)!r}")
+            from deco.backends.ort import OnnxPolicy
+
+            net = OnnxPolicy.from_checkpoint(path, adapter=adapter)
+        else:
+            from deco.backends.onnx_export import SPEC_FILE
+
+            if (Path(path) / SPEC_FILE).is_file():
+                raise ValueError(
+                    f"{path} is an ONNX export (`deco export`): run it with backend 'onnxruntime'"
+                )
+            net = load_policy(path, adapter=adapter, device=device)  # DECO, DP or ACT
         adapter_sha = (
-            read_json(Path(adapter) / "adapter_config.json").get("adapter_sha256") if adapter else None
+            read_json(Path(adapter) / "adapter_config.json").get("adapter_sha256")
+            if adapter
+            else getattr(net, "adapter_sha256", None)  # an ONNX export records its built-in adapter's
         )
         return cls(
             net,

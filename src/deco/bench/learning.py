@@ -39,19 +39,19 @@ class PolicySpec:
 @dataclass(frozen=True)
 class Recipe:
     tasks: tuple[str, ...] = TASKS
-    demos: int = 30  # expert demonstrations per task
+    demos: int = 40  # expert demonstrations per task
     image_size: tuple[int, int] = (96, 128)  # camera resolution for recording and evaluation
     eval_episodes: int = 100  # per policy and task
     n_action_steps: int = 8  # actions executed per predicted chunk (the same for every policy)
     policies: tuple[PolicySpec, ...] = field(
         default_factory=lambda: (
-            PolicySpec("DECO", "sim-small", 1000),
-            PolicySpec("DECO.p", "sim-small-p", 500, base="DECO"),
-            PolicySpec("DECO.ds", "sim-small-ds", 1000),
-            PolicySpec("DECO.cs", "sim-small-cs", 1000),
-            PolicySpec("DP", "sim-small-dp", 1000),
-            PolicySpec("DP.t", "sim-small-dp-t", 1000),
-            PolicySpec("ACT", "sim-small-act", 1000),
+            PolicySpec("DECO", "sim-small", 2000),
+            PolicySpec("DECO.p", "sim-small-p", 1000, base="DECO"),
+            PolicySpec("DECO.ds", "sim-small-ds", 2000),
+            PolicySpec("DECO.cs", "sim-small-cs", 2000),
+            PolicySpec("DP", "sim-small-dp", 2000),
+            PolicySpec("DP.t", "sim-small-dp-t", 2000),
+            PolicySpec("ACT", "sim-small-act", 2000),
         )
     )
     device: str = "cpu"

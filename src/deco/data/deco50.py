@@ -4,16 +4,19 @@
         colors/{f:03d}_color_0.jpg, {f:03d}_color_1.jpg      inside episode_XXXXXX.tar(.gz)
         tactiles/{f:03d}_left_ee_tactile.npy, ..._right_...  1062 raw taxels per hand
         data.json and/or data.pkl                            one row per frame (`deco.data.deco50_table`)
+    root/[sub_task/]tasks.json                               optional: {"tasks": [name of task 0, ...]}
 
 The released dataset is `taskN/data-tN-M/episode_XXXX.tar.gz` with six-digit frame ids and ~1280 px
 JPEGs; it is read in place (`deco.data.deco50_episodes`, `deco.data.archive`), images decoded at reduced
 size when the model's input is smaller. Task indices come from `condition_indx` when every episode has
-it, otherwise from the sub-task folder names (sorted).
+it, otherwise from the sub-task folder names (sorted). A `tasks.json` (written by `deco sim record`)
+names the task indices; without one a task is named after its sub-task folder, or "task_N".
 """
 
 from __future__ import annotations
 
 import io
+import json
 import os
 import shutil
 import uuid
@@ -47,6 +50,31 @@ from deco.data.deco50_table import TABLE_FILE, make_table
 from deco.data.errors import DatasetError, SkippedEpisode
 from deco.data.images import decode_image
 from deco.data.source import EpisodeSource
+
+TASKS_FILE = "tasks.json"
+
+
+def write_task_names(root: str | Path, names: list[str]) -> Path:
+    """Write `tasks.json` (the name of every task index) into a DECO-50 folder; returns its path."""
+    path = Path(root) / TASKS_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{TASKS_FILE}.{uuid.uuid4().hex}")
+    tmp.write_text(json.dumps({"tasks": [str(n) for n in names]}, indent=1))
+    os.replace(tmp, path)
+    return path
+
+
+def read_task_names(path: Path) -> list[str]:
+    """The names in a `tasks.json`; a malformed file is a DatasetError naming it."""
+    try:
+        names = json.loads(path.read_text())["tasks"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise DatasetError(
+            f'unreadable task names ({e}); expected {{"tasks": ["name", ...]}}', path=path
+        ) from e
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise DatasetError(f"task names must be a list of strings, got {names!r}", path=path)
+    return names
 
 
 def color_path(ep_dir: Path, frame: int, view: int) -> Path:
@@ -200,13 +228,31 @@ class Deco50Source(EpisodeSource):
             for i in range(num):
                 groups = {e.group for e in eps if int(e.table.task[0]) == i}  # type: ignore[index]
                 names.append(groups.pop() if len(groups) == 1 and "" not in groups else f"task_{i}")
-            self.task_names = names
+            self.task_names = self._named(names)
         else:  # folder names define the tasks
             groups = sorted({e.group for e in eps})
             index = {g: i for i, g in enumerate(groups)}
             for e in eps:
                 e.table.task = np.full(len(e.state), index[e.group], dtype=np.int64)
             self.task_names = [g or self.root.name for g in groups]
+
+    def _named(self, names: list[str]) -> list[str]:
+        """Task names from the `tasks.json` files of the root and the sub-task folders, where they have one.
+
+        Two files that name the same index differently are an error: the indices would mean two things."""
+        groups = sorted({e.group for e in self._episodes})
+        files = [self.root / g / TASKS_FILE for g in ["", *groups] if g or self.root.is_dir()]
+        named: dict[int, tuple[str, Path]] = {}
+        for path in files:
+            if not path.is_file():
+                continue
+            for i, name in enumerate(read_task_names(path)):
+                if i in named and named[i][0] != name:
+                    raise DatasetError(
+                        f"task {i} is {named[i][0]!r} in {named[i][1]} but {name!r} here", path=path
+                    )
+                named[i] = (name, path)
+        return [named[i][0] if i in named else n for i, n in enumerate(names)]
 
     def episode_dir(self, ep: int) -> Path:
         """The episode's folder, or its archive."""

@@ -8,6 +8,8 @@ import os
 import sys
 from pathlib import Path
 
+from deco.backends import BACKENDS
+
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("eval", help="closed-loop evaluation of a checkpoint in DECO-Sim")
@@ -22,17 +24,26 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="report folder (default outputs/eval/<task>)")
     p.add_argument("--n-videos", type=int, default=2, help="videos of the first episodes (0 for none)")
     p.add_argument("--max-steps", type=int, default=None, help="override the task's step limit")
+    p.add_argument(
+        "--backend",
+        default="torch",
+        choices=BACKENDS,
+        help="inference backend: torch, or onnxruntime (a DECO checkpoint is exported to ONNX once, before "
+        "the episodes; or pass a `deco export` folder as --checkpoint); default torch",
+    )
     p.set_defaults(func=_eval)
 
 
-def checkpoint_policy(checkpoint: str, adapter: str | None, threads: int, env: object):
+def checkpoint_policy(
+    checkpoint: str, adapter: str | None, threads: int, env: object, backend: str = "torch"
+):
     """Build the policy in a worker (module level, so that worker processes can unpickle it)."""
     import torch
 
     from deco.runtime import PolicyRuntime
 
     torch.set_num_threads(threads)
-    return PolicyRuntime.from_checkpoint(checkpoint, adapter=adapter, device="cpu")
+    return PolicyRuntime.from_checkpoint(checkpoint, adapter=adapter, device="cpu", backend=backend)
 
 
 def untrained_task_warning(checkpoint: str | Path, adapter: str | Path | None, task: str) -> str | None:
@@ -77,7 +88,16 @@ def _eval(args: argparse.Namespace) -> int:
     if warning is not None:
         print(f"deco eval: warning: {warning}", file=sys.stderr)
     threads = max(1, (os.cpu_count() or 1) // max(1, args.workers))
-    factory = functools.partial(checkpoint_policy, args.checkpoint, args.adapter, threads)
+    checkpoint, adapter = args.checkpoint, args.adapter
+    if args.backend == "onnxruntime":  # export once here, not in every worker
+        from deco.backends import MissingBackendError
+        from deco.backends.ort import exported_folder
+
+        try:
+            checkpoint, adapter = str(exported_folder(checkpoint, adapter=adapter)), None
+        except MissingBackendError as err:
+            raise SystemExit(f"deco eval: {err}") from None
+    factory = functools.partial(checkpoint_policy, checkpoint, adapter, threads, backend=args.backend)
     results = run_episodes(
         factory,
         args.task,
@@ -91,6 +111,7 @@ def _eval(args: argparse.Namespace) -> int:
     extra = {
         "checkpoint": str(args.checkpoint),
         "adapter": args.adapter,
+        "backend": args.backend,
         "seed": args.seed,
         "workers": args.workers,
         "warnings": [] if warning is None else [warning],

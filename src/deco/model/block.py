@@ -14,8 +14,9 @@ from deco.model.layers import LowRankAdapter, Modulation, ModulationOut, QKNorm,
 CrossKV = tuple[Tensor, Tensor, Tensor | None]
 
 
-def _layer_norm(x: Tensor) -> Tensor:
-    return F.layer_norm(x, x.shape[-1:], eps=1e-6)
+def _layer_norm(x: Tensor, dim: int) -> Tensor:
+    # dim as a Python int, not x.shape[-1:]: the TorchScript ONNX exporter needs a constant shape here
+    return F.layer_norm(x, (dim,), eps=1e-6)
 
 
 class JointBlock(nn.Module):
@@ -32,6 +33,7 @@ class JointBlock(nn.Module):
         adapter_placement: str = "reference",
     ) -> None:
         super().__init__()
+        self.dim = dim
         self.heads = heads
         self.cross = cross
         self.adapter_placement = adapter_placement
@@ -68,7 +70,7 @@ class JointBlock(nn.Module):
         self, s: str, x: Tensor, mod: ModulationOut, queries: bool = True
     ) -> tuple[Tensor | None, Tensor, Tensor]:
         """q, k, v [B, H, L, Dh] of a stream; queries=False skips the q third of the projection."""
-        h = mod.modulate(_layer_norm(x))
+        h = mod.modulate(_layer_norm(x, self.dim))
         lin = getattr(self, f"{s}_qkv")
         rows = slice(0, None) if queries else slice(lin.out_features // 3, None)  # fused layout (K, H, D)
         qkv = F.linear(h, lin.weight[rows], lin.bias[rows])
@@ -86,14 +88,14 @@ class JointBlock(nn.Module):
         x = x + m1.gate * getattr(self, f"{s}_proj")(attn)
         if self.has_adapter:
             x = x + m1.gate * getattr(self, f"{s}_proj_ad")(attn)
-        h = m2.modulate(_layer_norm(x))
+        h = m2.modulate(_layer_norm(x, self.dim))
         out = getattr(self, f"{s}_mlp")(h)
         if self.has_adapter and self.adapter_placement == "parallel":
             out = out + getattr(self, f"{s}_mlp_ad")(h)
         x = x + m2.gate * out
         if self.has_adapter and self.adapter_placement == "reference":
             # The reference's MLP adapter reads the stream after the MLP residual.
-            x = x + m2.gate * getattr(self, f"{s}_mlp_ad")(m2.modulate(_layer_norm(x)))
+            x = x + m2.gate * getattr(self, f"{s}_mlp_ad")(m2.modulate(_layer_norm(x, self.dim)))
         return x
 
     def forward(

@@ -7,6 +7,7 @@ scalar-to-token design of the taxel encoder.
 from __future__ import annotations
 
 import torch
+from einops import rearrange
 from torch import Tensor, nn
 
 from deco.constants import PadLayout
@@ -83,11 +84,12 @@ class TactileImageEncoder(nn.Module):
         nn.init.trunc_normal_(self.pos_embed, std=0.02)
 
     def forward(self, images: Tensor) -> Tensor:
-        b, s = images.shape[:2]
+        s = images.shape[1]
         x = images.flatten(0, 1).contiguous(memory_format=torch.channels_last)
         feats = self.head(self.trunk(x))  # [B*S, D, h', w']
         tokens = feats.flatten(2).transpose(1, 2) + self.pos_embed  # [B*S, h'w', D]
-        tokens = tokens.unflatten(0, (b, s)) + self.sensor_embed.weight[None, :, None, :]
+        # rearrange, not unflatten(0, (B, S)): the ONNX export keeps this batch axis dynamic
+        tokens = rearrange(tokens, "(B S) L D -> B S L D", S=s) + self.sensor_embed.weight[None, :, None, :]
         return tokens.flatten(1, 2)
 
 

@@ -7,6 +7,8 @@ import math
 import os
 import sys
 
+from deco.backends import BACKENDS
+
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -28,6 +30,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8000, help="port to bind; 0 picks a free one (default 8000)")
     p.add_argument("--device", default="cpu", help="torch device for inference, e.g. cpu or cuda:0")
+    p.add_argument(
+        "--backend",
+        default="torch",
+        choices=BACKENDS,
+        help="inference backend: torch, or onnxruntime (CPU; a DECO checkpoint is exported to ONNX at the "
+        "first load, or pass a `deco export` folder as the checkpoint); default torch",
+    )
     p.add_argument(
         "--max-message-mb",
         type=float,
@@ -123,6 +132,7 @@ def _serve(args: argparse.Namespace) -> int:
             action_stride=args.action_stride,
             temporal_ensemble_coeff=args.temporal_ensemble_coeff,
             seed=args.seed,
+            backend=args.backend,
         )
     except (CheckpointError, ValueError, KeyError, TypeError, OSError, RuntimeError) as err:
         # RuntimeError: torch refusing the device (no CUDA driver, unknown device string)

@@ -99,14 +99,15 @@ def record_demos(
 
     expert = make_expert(env)
     writer = None
+    from deco.sim.tasks import TASKS
+
+    # Every registered task in index order, so task_index means the same as in the simulator.
+    registered = sorted(TASKS.values(), key=lambda t: t.task_index)
     if fmt == "lerobot":
         from deco.data.lerobot import LeRobotWriter
-        from deco.sim.tasks import TASKS
 
-        # Every registered task in index order, so task_index means the same as in the simulator.
-        names = sorted(TASKS.values(), key=lambda t: t.task_index)
         writer = LeRobotWriter(
-            out, fps=FPS, tasks=[t.description or t.name for t in names], overwrite=overwrite
+            out, fps=FPS, tasks=[t.description or t.name for t in registered], overwrite=overwrite
         )
     kept, failed, lengths = 0, [], []
     from tqdm.auto import tqdm
@@ -140,6 +141,10 @@ def record_demos(
             )
         if writer is not None:
             writer.finish()
+        else:
+            from deco.data.deco50 import write_task_names
+
+            write_task_names(out, [t.name for t in registered])
     except BaseException:
         if writer is not None:
             writer.abort()

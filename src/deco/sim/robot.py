@@ -421,7 +421,7 @@ HOME = {
     "wrist_pitch": 0.0,
     "wrist_yaw": 0.0,
     "thumb_rotation": 0.3,
-    "head_pitch": 0.85,
+    "head_pitch": 1.1,
 }
 
 
