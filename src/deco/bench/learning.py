@@ -79,6 +79,15 @@ CUDA_POLICIES = (
 )
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    """Write through a uniquely named temporary file and a rename, so that several benchmark processes
+    working in one folder (each on its own `--cells`) never read a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 class Interrupted(RuntimeError):
     """A training cell was stopped by SIGINT/SIGTERM: its checkpoint is kept, the benchmark stops."""
 
@@ -152,11 +161,7 @@ class LearningBenchmark:
         return json.loads(path.read_text()) if path.is_file() else None
 
     def _finish(self, cell: str, result: dict) -> dict:
-        path = self._done(cell)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(result, indent=2))
-        os.replace(tmp, path)
+        _write_atomic(self._done(cell), json.dumps(result, indent=2))
         return result
 
     # ---- cells -------------------------------------------------------------------------------------
@@ -170,7 +175,8 @@ class LearningBenchmark:
                 f"{self.out} holds a benchmark run with another recipe ({recipe_file}: "
                 f"{recipe_file.read_text()}); use another --out or remove it"
             )
-        recipe_file.write_text(json.dumps(shared, indent=2))
+        if not recipe_file.is_file():
+            _write_atomic(recipe_file, json.dumps(shared, indent=2))
         for p in self.recipe.policies:
             done = self.result(f"train:{p.name}")
             if done is not None and (done["preset"], done["steps"]) != (p.preset, p.steps):
@@ -322,9 +328,9 @@ class LearningBenchmark:
                 r["cpu_s"] for c in cell_names(self.recipe) if (r := self.result(c)) is not None
             ),
         }
-        (self.out / "results.json").write_text(json.dumps(results, indent=2))
-        (self.out / "results.md").write_text(results_table(results))
-        (self.out / "results.readme.json").write_text(json.dumps(readme_json(results), indent=2))
+        _write_atomic(self.out / "results.json", json.dumps(results, indent=2))
+        _write_atomic(self.out / "results.md", results_table(results))
+        _write_atomic(self.out / "results.readme.json", json.dumps(readme_json(results), indent=2))
         plot_results(results, self.out / "results.png")
         return results
 

@@ -162,15 +162,16 @@ def tactile_colorbar_image(
     """uint8 [H, width, 3]: the tactile colour scale as a horizontal bar with raw-value ticks and a label."""
     from PIL import Image, ImageDraw
 
-    if label is None:
-        root = {0.5: "square-root", 1 / 3: "cube-root", 1.0: "linear"}.get(gamma, f"power {gamma:.2g}")
-        label = f"taxel reading, raw units ({root} colour scale)"
     font = label_font(12)
     bar_h, pad = 10, 8
     height = bar_h + 2 * 16 + 4
     img = Image.new("RGB", (width, height), background)
     draw = ImageDraw.Draw(img)
     x0, x1 = pad, width - pad
+    if label is None:  # the longest wording that fits the bar
+        root = {0.5: "square-root", 1 / 3: "cube-root", 1.0: "linear"}.get(gamma, f"power {gamma:.2g}")
+        long, short = f"taxel reading, raw units ({root} colour scale)", f"taxels, raw units ({root})"
+        label = long if draw.textlength(long, font=font) <= x1 - x0 else short
     lut = _colormap(cmap)
     ramp = lut[np.linspace(0, 255, max(1, x1 - x0)).astype(np.int64)][None].repeat(bar_h, axis=0)
     img.paste(Image.fromarray(ramp), (x0, 16))

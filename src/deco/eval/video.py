@@ -131,7 +131,7 @@ def compose_frame(
     hand_size = (h, k * cols)
     hands = [
         # The left hand is the right hand's diagram flipped left-right.
-        (f"{s} hand, taxels" + (" (mirrored)" if s == "left" else ""),
+        (f"{s} hand" if s != "left" else "left (mirrored)",
          tactile_heatmap_image(obs[tactile_key(s)], INSPIRE_HAND, hand_size, mirror=s == "left"))
         for s in TACTILE_SENSORS
         if tactile_key(s) in obs
