@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from deco.config import ModelConfig
@@ -48,3 +49,26 @@ def random_batch(cfg: ModelConfig, b: int = 2, seed: int = 0) -> dict[str, torch
     pad[0, -3:] = True
     batch[ACTION_IS_PAD] = pad
     return batch
+
+
+def varied_stats(seed: int = 1) -> dict:
+    """DECO-50-shaped statistics with a different mean and std per joint, so normalisation matters."""
+    g = np.random.default_rng(seed)
+    vec = lambda lo, hi: g.uniform(lo, hi, 28).tolist()  # noqa: E731
+    return {
+        OBS_STATE: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
+        ACTION: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
+        tactile_key("left"): {"max": 3486.0},
+        tactile_key("right"): {"max": 4050.0},
+    }
+
+
+def wake(model: torch.nn.Module, seed: int) -> torch.nn.Module:
+    """Randomise every parameter that init left at zero (a fresh DECO's head and tactile values), so that
+    the actions depend on every input."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            if not p.any():
+                p.copy_(torch.randn(p.shape, generator=g) * 0.05)
+    return model

@@ -17,35 +17,14 @@ from deco.backends.ort import OnnxPolicy, exported_folder, import_onnxruntime
 from deco.checkpoint import read_checkpoint_config, save_adapter, save_checkpoint
 from deco.cli import main
 from deco.config import get_preset
-from deco.constants import ACTION, OBS_STATE, TASK_INDEX, image_key, tactile_key
+from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.model.deco import DECO
 from deco.policy import DecoPolicy
 from deco.runtime import PolicyRuntime, observation_features
+from helpers import varied_stats, wake
 
 TOLERANCE = 1e-4  # max abs action difference to eager fp32 PyTorch for the same noise
 DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30}
-
-
-def _stats() -> dict:
-    g = np.random.default_rng(1)
-    vec = lambda lo, hi: g.uniform(lo, hi, 28).tolist()  # noqa: E731
-    return {
-        OBS_STATE: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
-        ACTION: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
-        tactile_key("left"): {"max": 3486.0},
-        tactile_key("right"): {"max": 4050.0},
-    }
-
-
-def _wake(model: DECO, seed: int) -> DECO:
-    # A fresh DECO has a zero head and zero tactile values: randomise what init zeroed, so that the actions
-    # depend on every input and every graph.
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            if not p.any():
-                p.copy_(torch.randn(p.shape, generator=g) * 0.05)
-    return model
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +34,8 @@ def checkpoints(tmp_path_factory) -> dict[str, tuple[Path, Path | None]]:
     torch.manual_seed(0)
     base = save_checkpoint(
         root / "debug",
-        _wake(DECO(get_preset("debug").model), 0),
-        stats=_stats(),
+        wake(DECO(get_preset("debug").model), 0),
+        stats=varied_stats(),
         preset="debug",
         data=DATA,
         train={"num_steps": 5, "schedule": "shifted"},
@@ -66,9 +45,11 @@ def checkpoints(tmp_path_factory) -> dict[str, tuple[Path, Path | None]]:
     from safetensors.torch import load_file
 
     plugin.load_state_dict(load_file(str(base / "model.safetensors")), strict=False)
-    _wake(plugin, 1)
+    wake(plugin, 1)
     base_hash = read_checkpoint_config(base)["weights_sha256"]
-    adapter = save_adapter(root / "adapter", plugin, base_path=base, base_hash=base_hash, stats=_stats())
+    adapter = save_adapter(
+        root / "adapter", plugin, base_path=base, base_hash=base_hash, stats=varied_stats()
+    )
     return {"debug": (base, None), "debug-p": (base, adapter)}
 
 
@@ -156,7 +137,7 @@ def test_every_tactile_pathway_exports_with_a_dynamic_batch(variant, tmp_path):
         else get_preset(variant).model
     )
     torch.manual_seed(0)
-    torch_policy = DecoPolicy(_wake(DECO(cfg), 0), _stats()).eval()
+    torch_policy = DecoPolicy(wake(DECO(cfg), 0), varied_stats()).eval()
     ort_policy = OnnxPolicy(export_policy(torch_policy, tmp_path / variant), threads=1)
     for b in (1, 3):  # traced at batch 2
         batch = _batch(torch_policy, b, seed=b)

@@ -6,45 +6,24 @@ import torch
 
 from deco.checkpoint import read_checkpoint_config, save_adapter, save_checkpoint
 from deco.config import get_preset
-from deco.constants import ACTION, OBS_STATE, TASK_INDEX, image_key, tactile_key
+from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data.transforms import letterbox, resize
 from deco.model.deco import DECO
 from deco.policy import DecoPolicy
 from deco.runtime import ObservationError, PolicyRuntime, TemporalEnsembler
+from helpers import varied_stats, wake
 
 DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30, "resize": "letterbox"}
 CAMERA_HW = (48, 80)  # a camera size unlike the model's 64x64, so fitting matters
 
 
-def make_stats() -> dict:
-    g = np.random.default_rng(1)
-    vec = lambda lo, hi: g.uniform(lo, hi, 28).tolist()  # noqa: E731
-    return {
-        OBS_STATE: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
-        ACTION: {"mean": vec(-1, 1), "std": vec(0.5, 2)},
-        tactile_key("left"): {"max": 3486.0},
-        tactile_key("right"): {"max": 4050.0},
-    }
-
-
-def _wake(model: DECO, seed: int) -> DECO:
-    # A fresh DECO has a zero head (its chunk is the noise itself): randomise what init zeroed, so that
-    # the actions depend on every input.
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            if not p.any():
-                p.copy_(torch.randn(p.shape, generator=g) * 0.05)
-    return model
-
-
 def make_checkpoint(path: Path, *, resize_mode: str = "letterbox", seed: int = 0) -> Path:
     torch.manual_seed(seed)
-    model = _wake(DECO(get_preset("debug").model), seed)
+    model = wake(DECO(get_preset("debug").model), seed)
     return save_checkpoint(
         path,
         model,
-        stats=make_stats(),
+        stats=varied_stats(),
         preset="debug",
         data={**DATA, "resize": resize_mode},
         train={"num_steps": 5, "schedule": "shifted"},
@@ -55,9 +34,9 @@ def make_adapter(base: Path, path: Path) -> Path:
     torch.manual_seed(1)
     plugin = DECO(get_preset("debug-p").model)
     plugin.load_state_dict(_base_weights(base), strict=False)
-    _wake(plugin, 1)
+    wake(plugin, 1)
     base_hash = read_checkpoint_config(base)["weights_sha256"]
-    return save_adapter(path, plugin, base_path=base, base_hash=base_hash, stats=make_stats())
+    return save_adapter(path, plugin, base_path=base, base_hash=base_hash, stats=varied_stats())
 
 
 def _base_weights(base: Path) -> dict:
