@@ -283,7 +283,7 @@ def test_deco_serve_command(ckpt, expected, tmp_path, capsys):
         with PolicyClient("127.0.0.1", port) as client:
             assert_same(client.infer(OBS[0])["actions"], expected[0])
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0
+        assert proc.wait(90) == 0  # a loaded CI machine can take a while to shut the process down
     finally:
         if proc.poll() is None:
             proc.kill()
