@@ -24,6 +24,8 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+from deco.eval.report import atomic_write_text
+
 EVAL_SEED = 100_000
 TASKS = ("pick_place", "lid_press", "plug_insert")
 
@@ -77,15 +79,6 @@ CUDA_POLICIES = (
     PolicySpec("DP.t", "dp-t", 20000),
     PolicySpec("ACT", "act", 20000),
 )
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write through a uniquely named temporary file and a rename, so that several benchmark processes
-    working in one folder (each on its own `--cells`) never read a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 class Interrupted(RuntimeError):
@@ -161,7 +154,7 @@ class LearningBenchmark:
         return json.loads(path.read_text()) if path.is_file() else None
 
     def _finish(self, cell: str, result: dict) -> dict:
-        _write_atomic(self._done(cell), json.dumps(result, indent=2))
+        atomic_write_text(self._done(cell), json.dumps(result, indent=2))
         return result
 
     # ---- cells -------------------------------------------------------------------------------------
@@ -176,7 +169,7 @@ class LearningBenchmark:
                 f"{recipe_file.read_text()}); use another --out or remove it"
             )
         if not recipe_file.is_file():
-            _write_atomic(recipe_file, json.dumps(shared, indent=2))
+            atomic_write_text(recipe_file, json.dumps(shared, indent=2))
         for p in self.recipe.policies:
             done = self.result(f"train:{p.name}")
             if done is not None and (done["preset"], done["steps"]) != (p.preset, p.steps):
@@ -328,9 +321,9 @@ class LearningBenchmark:
                 r["cpu_s"] for c in cell_names(self.recipe) if (r := self.result(c)) is not None
             ),
         }
-        _write_atomic(self.out / "results.json", json.dumps(results, indent=2))
-        _write_atomic(self.out / "results.md", results_table(results))
-        _write_atomic(self.out / "results.readme.json", json.dumps(readme_json(results), indent=2))
+        atomic_write_text(self.out / "results.json", json.dumps(results, indent=2))
+        atomic_write_text(self.out / "results.md", results_table(results))
+        atomic_write_text(self.out / "results.readme.json", json.dumps(readme_json(results), indent=2))
         plot_results(results, self.out / "results.png")
         return results
 

@@ -103,12 +103,15 @@ def write_report(
         "episodes": [r.to_json() for r in results],
     }
     paths = {"eval_info": out / "eval_info.json", "summary": out / "summary.md"}
-    _atomic_write_text(paths["eval_info"], json.dumps(info, indent=2))
-    _atomic_write_text(paths["summary"], summary["table"] + "\n")
+    atomic_write_text(paths["eval_info"], json.dumps(info, indent=2))
+    atomic_write_text(paths["summary"], summary["table"] + "\n")
     return paths
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write through a uniquely named temporary file and a rename: a reader (another process included)
+    never sees a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         tmp.write_text(text)
