@@ -14,6 +14,7 @@ from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert
 from deco.sim.experts.blind import SWEEP_SEED, blind_candidates, run_blind, sweep_blind
 from deco.sim.tasks import TASKS
 from deco.sim.tasks.lid_press import LATCH_BAND, LID_TRAVEL
+from deco.sim.tasks.plug_insert import BREAK_FORCE, SEAT_STIFFNESS
 
 
 def _rollout(env, policy, seed):
@@ -120,12 +121,30 @@ def test_lid_latches_only_inside_its_band_and_jams_when_pressed_too_hard():
 
 def test_plug_breaks_when_pushed_past_its_seat():
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.048})
+    deep = make_expert(env, blind={"push_depth": 0.046})
     env.reset(seed=3)
-    assert env.task.seat_depth < 0.03
+    assert env.task.seat_depth < 0.026
     info = _rollout(env, deep, seed=3)
-    assert info["failure"] == "broken" and env.task.peak_force > 8.0
+    assert info["failure"] == "broken" and env.task.peak_force > BREAK_FORCE
     assert _rollout(env, make_expert(env), seed=3)["success"]
+
+
+def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
+    """Past the seat the plug moves on and the force rises by SEAT_STIFFNESS, not at once: between the
+    seat and the break lie several control steps of the expert's push, time for a policy that executes a
+    few actions of each chunk to feel the seat and stop."""
+    env = DecoSimEnv("plug_insert", render=False)
+    deep = make_expert(env, blind={"push_depth": 0.046})
+    obs, _ = env.reset(seed=3)
+    deep.reset()
+    seat, steps = env.task.seat_depth, []
+    while not env.task.broken:
+        obs, *_ = env.step(deep.select_action(obs))
+        steps.append((env.task.travel(env.data), env.task.seat_force(env.data)))
+    past = [(t, f) for t, f in steps if t > seat]
+    assert len(past) >= 8  # control steps from the seat to the break
+    assert past[-1][0] - seat > 0.8 * BREAK_FORCE / SEAT_STIFFNESS  # the plug moved on past its seat
+    assert all(f <= SEAT_STIFFNESS * (t - seat) + 1e-9 for t, f in past)
 
 
 def test_blind_experts_never_see_the_taxels():

@@ -44,11 +44,13 @@ class Recipe:
     demos: int = 40  # expert demonstrations per task
     image_size: tuple[int, int] = (96, 128)  # camera resolution for recording and evaluation
     eval_episodes: int = 100  # per policy and task
-    n_action_steps: int = 8  # actions executed per predicted chunk (the same for every policy)
+    # actions executed per predicted chunk, the same for every policy: few enough that a policy feels the
+    # plug seat and stops within the steps its sprung seat leaves before the pins break
+    n_action_steps: int = 4
     policies: tuple[PolicySpec, ...] = field(
         default_factory=lambda: (
             PolicySpec("DECO", "sim-small", 2000),
-            PolicySpec("DECO.p", "sim-small-p", 1000, base="DECO"),
+            PolicySpec("DECO.p", "sim-small-p", 2000, base="DECO"),
             PolicySpec("DECO.ds", "sim-small-ds", 2000),
             PolicySpec("DECO.cs", "sim-small-cs", 2000),
             PolicySpec("DP", "sim-small-dp", 2000),

@@ -1,7 +1,7 @@
 """The `plug_insert` expert: push the plug down in small steps, stop when the pads feel it seat.
 
 With touch, the force while the plug slides is its friction; when the force rises clearly above that,
-the plug sits on its seat: the expert backs off a little, holds, and lets go. Blind, the push is a fixed
+the plug is pressing its sprung seat: the expert backs off a little, holds, and lets go. Blind, the push is a fixed
 depth below the first touch (`push_depth`, m): what a policy without touch can choose.
 """
 
@@ -15,15 +15,15 @@ import numpy as np
 from deco.sim.experts.base import PALM_DOWN, ScriptedExpert, hand_force
 from deco.sim.tasks.plug_insert import PlugInsert
 
-PUSH_STEP = 0.0006  # m per control step while pushing
+PUSH_STEP = 0.0004  # m per control step while pushing: 0.8 N per step more once on the seat
 SEAT_RISE = 2.0  # N above the sliding force that means "on the seat"
 MAX_PUSH = 0.05  # m below the first touch at most
 
 
 class PlugInsertExpert(ScriptedExpert):
     blind_grid: ClassVar[dict[str, tuple[float, ...]]] = {
-        # below the first touch, which is 12 mm above the cap: 12 mm .. 48 mm
-        "push_depth": tuple(round(0.012 + 0.003 * i, 3) for i in range(13)),
+        # below the first touch, which is 12 mm above the cap: 12 mm .. 46 mm in 2 mm steps
+        "push_depth": tuple(round(0.012 + 0.002 * i, 3) for i in range(18)),
     }
 
     def script(self) -> Iterator[np.ndarray]:

@@ -3,9 +3,16 @@
 Strongly tactile, in the spirit of the paper's assembly tasks: the final seating happens inside an opaque
 socket and is felt, not seen. The plug stands in the socket's mouth, always sticking out by the same
 height; how deep its seat lies is hidden and changes from episode to episode (SEAT_DEPTH), and so does
-the friction it slides with. Pushed onto the seat, the pads feel the force rise sharply above the sliding
-friction; that is the moment to stop. Pushed on past it, harder than BREAK_FORCE for a couple of control
-steps, the plug's pins break and the episode fails ("broken"); stopped short, the plug is not seated.
+the friction it slides with. The seat is a sprung contact (SEAT_STIFFNESS): pushed onto it, the plug goes
+on moving down at the same speed, so neither the cameras nor the arm's joints see the moment, but the
+pads feel the force rise steadily above the sliding friction; that is the moment to stop. Pushed on past
+it until the seat takes more than BREAK_FORCE for a couple of control steps, the plug's pins break and the
+episode fails ("broken"); stopped short, the plug is not seated.
+
+The spring makes the seat forgiving in time, not in depth: at the expert's push speed the force takes
+about ten control steps from the seat to the break, so a policy that reacts to touch within a few
+steps (one action chunk's executed part) can stop in time; a push of fixed depth fits only the episodes
+whose seat lies within the few millimetres before it.
 
 Randomised: the socket's position, the seat's depth, the sliding friction. Stages: the plug has been
 pushed in (by a few millimetres), the plug is seated, the hand has let go of the seated plug (success).
@@ -22,7 +29,6 @@ from deco.sim.tasks.base import (
     TaskStatus,
     body_id,
     joint_id,
-    lower_limit_force,
     place_clear,
     subtree_bodies,
     touching,
@@ -33,9 +39,11 @@ PLUG_HALF = (0.018, 0.018, 0.02)  # the plug's shank, inside the socket
 CAP_HALF = (0.04, 0.04, 0.006)  # the plug's cap, pressed by the palm
 PROTRUSION = 0.035  # the cap's underside starts this far above the socket's top
 SOCKET_X, SOCKET_Y = (0.25, 0.34), (-0.20, -0.05)
-SEAT_DEPTH = (0.004, 0.032)  # m the plug travels before it seats, uniform per episode
+SEAT_DEPTH = (0.004, 0.026)  # m the plug travels before it seats, uniform per episode
+SEAT_STIFFNESS = 2000.0  # N/m of the sprung seat: 1 N per 0.5 mm pushed past it
+BOTTOM = 0.034  # m of travel where the cap would meet the socket's top (a hard stop)
 FRICTION = (1.5, 5.0)  # N of sliding friction, uniform per episode
-BREAK_FORCE = 8.0  # N on the seat that breaks the pins
+BREAK_FORCE = 8.0  # N on the seat that breaks the pins: 4 mm past the seat
 BREAK_STEPS = 2
 SEAT_TOLERANCE = 0.001  # the plug counts as seated within this distance of its seat
 PUSHED = 0.003  # the plug counts as pushed in past this travel
@@ -58,7 +66,7 @@ class PlugInsert(Task):
       <geom name="socket" type="box" pos="0 0 {hz}" size="{fmt_vec(SOCKET_HALF)}" rgba="0.2 0.22 0.28 1"
             {WORLD_COLLISION}/>
       <body name="plug" pos="0 0 {plug_z:.6g}" gravcomp="1">
-        <joint name="plug" type="slide" axis="0 0 1" range="-0.03 0" damping="4" armature="0.01"
+        <joint name="plug" type="slide" axis="0 0 1" range="-{BOTTOM} 0" damping="4" armature="0.01"
                frictionloss="3"/>
         <geom name="plug_shank" type="box" size="{fmt_vec(PLUG_HALF)}" rgba="0.85 0.5 0.1 1" mass="0.05"
               {WORLD_COLLISION}/>
@@ -68,14 +76,21 @@ class PlugInsert(Task):
     </body>"""
 
     def extra_xml(self) -> str:
-        # The shank slides inside the socket: the joint (its range and friction) is the socket's bore.
-        return '<contact><exclude body1="socket" body2="plug"/></contact>'
+        # The shank slides inside the socket: the joint (its range and friction) is the socket's bore. The
+        # seat is a tendon spring with a dead band: no force above the seat, SEAT_STIFFNESS below it (the
+        # band's lower end is set per episode in `reset`).
+        return f"""
+  <contact><exclude body1="socket" body2="plug"/></contact>
+  <tendon>
+    <fixed name="seat" stiffness="{SEAT_STIFFNESS}" springlength="-{SEAT_DEPTH[1]} 1"><joint joint="plug" coef="1"/></fixed>
+  </tendon>"""
 
     def bind(self, model: mujoco.MjModel) -> None:
         self.socket = body_id(model, "socket")
         self.plug = body_id(model, "plug")
         self.joint = joint_id(model, "plug")
         self.qadr = model.jnt_qposadr[self.joint]
+        self.seat = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "seat")
         self.dadr = model.jnt_dofadr[self.joint]
         self.cap = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "plug_cap")
         self.hand = subtree_bodies(model, body_id(model, "right_hand"))
@@ -87,7 +102,7 @@ class PlugInsert(Task):
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         place_clear(model, data, rng, self.socket, SOCKET_X, SOCKET_Y, self.robot)
         self.seat_depth = float(rng.uniform(*SEAT_DEPTH))
-        model.jnt_range[self.joint] = [-self.seat_depth, 0.0]
+        model.tendon_lengthspring[self.seat] = [-self.seat_depth, 1.0]
         model.dof_frictionloss[self.dadr] = rng.uniform(*FRICTION)
         self.seated = False
         self.broken = False
@@ -95,8 +110,8 @@ class PlugInsert(Task):
         self._over = 0
 
     def seat_force(self, data: mujoco.MjData) -> float:
-        """Force (N) the seat takes now (the joint's lower limit), beyond friction and weight."""
-        return lower_limit_force(data, self.joint, self.qadr, -self.seat_depth)
+        """Force (N) the seat takes now: its spring's, beyond friction and weight."""
+        return SEAT_STIFFNESS * max(0.0, self.travel(data) - self.seat_depth)
 
     def travel(self, data: mujoco.MjData) -> float:
         return float(-data.qpos[self.qadr])
