@@ -3,15 +3,16 @@
     python benchmarks/train_throughput.py --preset debug --batch 8
     python benchmarks/train_throughput.py --preset deco --batch 8 --steps 5
 
-"model only" times optimiser steps (AdamW, fp32 on CPU, bf16 autocast on CUDA) on one batch kept on the
-device; "with data" also pulls batches from a DataLoader over a synthetic DECO-50-layout dataset written
-to a temporary folder (640x480 JPEGs letterboxed to the preset's image size).
+"model only" times optimiser steps (AdamW) on one batch kept on the device; "with data" also pulls
+batches from a DataLoader over a synthetic DECO-50-layout dataset written to a temporary folder (640x480
+JPEGs letterboxed to the preset's image size). Each precision (`--precisions`, TrainConfig.precision:
+fp32, or bf16 autocast, which pays on CUDA and on CPUs with AMX) starts from the same weights, and the
+last timed step's loss on the same batch and noise is printed beside fp32's: the drift bf16 brings.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import statistics
 import tempfile
 import time
@@ -26,13 +27,12 @@ from deco.data.synthetic import write_synthetic_deco50
 from deco.model import DECO, mark_trainable
 from deco.policy import DecoPolicy
 from deco.train.optim import make_optimizer
+from deco.train.trainer import autocast
 
 
-def step_fn(policy, opt, device):
-    amp = torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else contextlib.nullcontext()
-
+def step_fn(policy, opt, device, precision):
     def step(batch):
-        with amp:
+        with autocast(device, precision):
             loss, _ = policy.compute_loss(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -48,24 +48,23 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--precisions", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"])
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = ap.parse_args()
     device = torch.device(args.device)
     preset = get_preset(args.preset)
     cfg = preset.model
+    label = (
+        torch.cuda.get_device_name() if device.type == "cuda" else f"cpu x{torch.get_num_threads()} threads"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "data"
         write_synthetic_deco50(root, [40] * 4, height=480, width=640)
         src = open_dataset(root)
+        stats = compute_stats(src)
         ds = ChunkDataset(
             src, list(range(src.num_episodes)), cfg.chunk_size, image_size=cfg.image_size, augment=True
         )
-        torch.manual_seed(0)
-        model = DECO(cfg)
-        mark_trainable(model, "scratch" if preset.train.stage == "plugin" else preset.train.stage)
-        policy = DecoPolicy(model, compute_stats(src)).to(device).train()
-        opt = make_optimizer([p for p in policy.parameters() if p.requires_grad], preset.train)
-        step = step_fn(policy, opt, device)
         loader = torch.utils.data.DataLoader(
             ds,
             batch_size=args.batch,
@@ -76,33 +75,49 @@ def main() -> None:
         )
         fixed = {k: v.to(device) for k, v in next(iter(loader)).items()}
         sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-        for _ in range(2):
-            step(fixed)
-        sync()
-        times = []
-        for _ in range(args.steps):
-            t0 = time.perf_counter()
-            step(fixed).item()
-            times.append(time.perf_counter() - t0)
-        model_only = args.batch / statistics.median(times)
-        it = iter(loader)
-        t0, n = time.perf_counter(), 0
-        while n < args.steps:
-            try:
-                batch = next(it)
-            except StopIteration:
-                it = iter(loader)
-                continue
-            step(batch).item()
-            n += 1
-        with_data = args.batch * n / (time.perf_counter() - t0)
-    label = (
-        torch.cuda.get_device_name() if device.type == "cuda" else f"cpu x{torch.get_num_threads()} threads"
-    )
-    print(
-        f"{args.preset} batch {args.batch} on {label}: model only {model_only:.2f} samples/s, "
-        f"with data ({args.workers} workers) {with_data:.2f} samples/s"
-    )
+        last_loss: dict[str, float] = {}
+        for precision in args.precisions:
+            torch.manual_seed(0)
+            model = DECO(cfg)
+            mark_trainable(model, "scratch" if preset.train.stage == "plugin" else preset.train.stage)
+            policy = DecoPolicy(model, stats).to(device).train()
+            opt = make_optimizer([p for p in policy.parameters() if p.requires_grad], preset.train)
+            step = step_fn(policy, opt, device, precision)
+            torch.manual_seed(1)  # the same flow times and noise for every precision
+            for _ in range(2):
+                step(fixed)
+            sync()
+            times = []
+            for _ in range(args.steps):
+                t0 = time.perf_counter()
+                loss = step(fixed).item()
+                times.append(time.perf_counter() - t0)
+            # At step 0 the zero-initialised output layer makes the loss blind to precision: compare later.
+            last_loss[precision] = loss
+            model_only = args.batch / statistics.median(times)
+            it = iter(loader)
+            t0, n = time.perf_counter(), 0
+            while n < args.steps:
+                try:
+                    batch = next(it)
+                except StopIteration:
+                    it = iter(loader)
+                    continue
+                step(batch).item()
+                n += 1
+            with_data = args.batch * n / (time.perf_counter() - t0)
+            drift = ""
+            if precision != "fp32" and "fp32" in last_loss:
+                rel = abs(last_loss[precision] - last_loss["fp32"]) / abs(last_loss["fp32"])
+                drift = (
+                    f", loss at step {args.steps + 1} {last_loss[precision]:.5f} against fp32's "
+                    f"{last_loss['fp32']:.5f} ({rel:.1e})"
+                )
+            print(
+                f"{args.preset} batch {args.batch} {precision} on {label}: model only {model_only:.2f} samples/s, "
+                f"with data ({args.workers} workers) {with_data:.2f} samples/s{drift}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

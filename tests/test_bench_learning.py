@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from deco.bench.learning import PolicySpec, Recipe, select_cells
+from deco.bench.learning import Interrupted, LearningBenchmark, PolicySpec, Recipe, select_cells
 from deco.cli import main
 
 TINY = [
@@ -41,6 +41,36 @@ def test_cells_pull_in_what_they_need():
         select_cells(recipe, ["eval:DP:*"])
     with pytest.raises(ValueError, match="not in the recipe"):
         Recipe(policies=(PolicySpec("DECO.p", "debug-p", 1, base="DECO"),))
+
+
+def test_a_resumed_training_cell_counts_the_time_of_its_interrupted_runs(tmp_path, monkeypatch):
+    """The cell bookkeeping only: recording and training are replaced by stand-ins that take time (the
+    real cells run in the end-to-end test below)."""
+    import time
+
+    recipe = Recipe(
+        tasks=("lid_press",), demos=1, eval_episodes=1, policies=(PolicySpec("DECO", "debug", 2),)
+    )
+    bench = LearningBenchmark(tmp_path, recipe, log=lambda *_: None)
+    runs = []
+
+    def train(name):
+        runs.append(name)
+        time.sleep(0.2)
+        if len(runs) == 1:
+            raise Interrupted("stopped")
+        return {"line": "trained"}
+
+    monkeypatch.setattr(bench, "record", lambda task: {"line": "recorded"})
+    monkeypatch.setattr(bench, "train", train)
+    with pytest.raises(Interrupted):
+        bench.run(["train:DECO"])
+    assert bench.result("train:DECO") is None
+    monkeypatch.setattr(bench, "write_results", dict)
+    bench.run(["train:DECO"])
+    cell = bench.result("train:DECO")
+    assert runs == ["DECO", "DECO"] and cell["runs"] == 2 and cell["wall_s"] >= 0.4
+    assert "runs" not in bench.result("record:lid_press")  # other cells run once
 
 
 def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):

@@ -1,4 +1,5 @@
 import json
+import math
 import os
 import signal
 import subprocess
@@ -312,3 +313,42 @@ def test_shape_mismatch_names_the_set_keys_that_fix_it(dataset, tmp_path):
         run = ["train", "--preset", "debug", "--data", str(dataset), "--out", str(tmp_path / hint[6:15])]
         r = deco(*run, "--steps", "1", *args, *FAST, check=False)
         assert r.returncode == 2 and hint in r.stderr, r.stderr[-2000:]
+
+
+def test_fused_adamw_makes_the_per_tensor_update():
+    from deco.config import TrainConfig
+    from deco.train.optim import make_optimizer
+
+    torch.manual_seed(0)
+    a = [torch.nn.Parameter(torch.randn(5, 3)), torch.nn.Parameter(torch.randn(7))]
+    b = [torch.nn.Parameter(p.detach().clone()) for p in a]
+    cfg = TrainConfig(lr=1e-2, lr_min=1e-6, weight_decay=0.1)
+    fused = make_optimizer(a, cfg)
+    plain = torch.optim.AdamW(b, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+    assert fused.param_groups[0]["fused"]
+    for _ in range(5):
+        grads = [torch.randn_like(p) for p in a]
+        for p, q, g in zip(a, b, grads):
+            p.grad, q.grad = g.clone(), g.clone()
+        fused.step()
+        plain.step()
+    for p, q in zip(a, b):
+        torch.testing.assert_close(p, q, atol=1e-6, rtol=1e-6)
+
+
+def test_bf16_autocast_trains_on_the_cpu_when_asked(dataset, tmp_path):
+    from deco.train.trainer import autocast
+
+    with autocast(torch.device("cpu"), "bf16"):
+        assert torch.get_autocast_dtype("cpu") == torch.bfloat16 and torch.is_autocast_enabled("cpu")
+    with autocast(torch.device("cpu"), "auto"):
+        assert not torch.is_autocast_enabled("cpu")  # "auto" is bf16 on CUDA only
+    run = tmp_path / "run"
+    deco("train", "--preset", "debug", "--data", str(dataset), "--out", str(run), "--steps", "3",
+         "--set", "precision=bf16", *FAST)  # fmt: skip
+    assert json.loads((run / "config.json").read_text())["train"]["precision"] == "bf16"
+    losses = [json.loads(line)["train/loss"] for line in (run / "metrics.jsonl").read_text().splitlines()
+              if "train/loss" in line]  # fmt: skip
+    assert losses and all(math.isfinite(x) for x in losses)
+    with pytest.raises(ValueError, match="precision"):
+        get_preset("debug").train.__class__(precision="fp16")

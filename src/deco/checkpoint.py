@@ -31,6 +31,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from deco import atomic
 from deco.config import model_config_from_dict, to_dict
 from deco.model.deco import DECO, is_plugin_parameter
 
@@ -82,15 +83,9 @@ def clear_staging(folder: Path) -> None:
 
 
 def write_json(path: Path, data: Any) -> None:
-    """Atomic JSON write: temp file in the same folder, fsync, rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Durable atomic JSON write (fsync, rename), clearing what killed writes of `path` left."""
     remove_stale_staging(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic.write_json(path, data, durable=True)
 
 
 def write_safetensors(

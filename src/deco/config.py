@@ -145,6 +145,9 @@ class TrainConfig:
     token_cache: bool = True  # plug-in stage without augmentation: frozen-trunk image tokens computed once
     token_cache_dir: str = ""  # where those tokens are kept; "" = $XDG_CACHE_HOME/deco/image_tokens
     seed: int = 0  # global seed; rank r uses seed + r for its data order and noise
+    # bf16 autocast of the forward pass (weights, optimiser and the flow's noise stay fp32): "auto" on CUDA
+    # only; "bf16" on any device (on a CPU it pays only with AMX); "fp32" never
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
     wandb: bool = False  # log to Weights & Biases too (never needed offline)
 
     def __post_init__(self) -> None:
@@ -158,6 +161,8 @@ class TrainConfig:
             raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.precision not in ("auto", "fp32", "bf16"):
+            raise ValueError(f"precision must be auto, fp32 or bf16, got {self.precision!r}")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from deco.eval.report import atomic_write_text
+from deco import atomic
 
 EVAL_SEED = 100_000
 TASKS = ("pick_place", "lid_press", "plug_insert")
@@ -156,7 +156,7 @@ class LearningBenchmark:
         return json.loads(path.read_text()) if path.is_file() else None
 
     def _finish(self, cell: str, result: dict) -> dict:
-        atomic_write_text(self._done(cell), json.dumps(result, indent=2))
+        atomic.write_text(self._done(cell), json.dumps(result, indent=2))
         return result
 
     # ---- cells -------------------------------------------------------------------------------------
@@ -171,7 +171,7 @@ class LearningBenchmark:
                 f"{recipe_file.read_text()}); use another --out or remove it"
             )
         if not recipe_file.is_file():
-            atomic_write_text(recipe_file, json.dumps(shared, indent=2))
+            atomic.write_text(recipe_file, json.dumps(shared, indent=2))
         for p in self.recipe.policies:
             done = self.result(f"train:{p.name}")
             if done is not None and (done["preset"], done["steps"]) != (p.preset, p.steps):
@@ -187,16 +187,36 @@ class LearningBenchmark:
             self.log(f"[{i}/{len(todo)}] {cell} ...")
             t0, c0 = time.time(), _cpu_seconds()
             kind, *rest = cell.split(":")
-            if kind == "record":
-                result = self.record(rest[0])
-            elif kind == "train":
-                result = self.train(rest[0])
-            else:
-                result = self.evaluate(rest[0], rest[1])
-            result.update(wall_s=time.time() - t0, cpu_s=_cpu_seconds() - c0, commit=code_version())
+            try:
+                if kind == "record":
+                    result = self.record(rest[0])
+                elif kind == "train":
+                    result = self.train(rest[0])
+                else:
+                    result = self.evaluate(rest[0], rest[1])
+            except Interrupted:  # only a training cell stops this way, keeping its checkpoint
+                self._add_time_before(rest[0], time.time() - t0, _cpu_seconds() - c0)
+                raise
+            wall, cpu, parts = time.time() - t0, _cpu_seconds() - c0, 1
+            if kind == "train":  # a resumed training counts the time of its interrupted runs too
+                before = self._time_before(rest[0])
+                wall, cpu, parts = wall + before["wall_s"], cpu + before["cpu_s"], parts + before["parts"]
+                result["runs"] = parts
+            result.update(wall_s=wall, cpu_s=cpu, commit=code_version())
             self._finish(cell, result)
             self.log(f"[{i}/{len(todo)}] {cell}: {result.get('line', 'done')} ({result['wall_s']:.0f} s)")
         return self.write_results()
+
+    def _time_before(self, policy: str) -> dict:
+        """Wall and CPU seconds of the interrupted runs of a training cell so far (a run killed without
+        SIGINT/SIGTERM writes nothing: its time is lost)."""
+        path = self.run_dir(policy) / "interrupted_time.json"
+        return json.loads(path.read_text()) if path.is_file() else {"wall_s": 0.0, "cpu_s": 0.0, "parts": 0}
+
+    def _add_time_before(self, policy: str, wall_s: float, cpu_s: float) -> None:
+        t = self._time_before(policy)
+        t = {"wall_s": t["wall_s"] + wall_s, "cpu_s": t["cpu_s"] + cpu_s, "parts": t["parts"] + 1}
+        atomic.write_text(self.run_dir(policy) / "interrupted_time.json", json.dumps(t))
 
     def record(self, task: str) -> dict:
         from deco.sim.record import record_demos
@@ -323,9 +343,9 @@ class LearningBenchmark:
                 r["cpu_s"] for c in cell_names(self.recipe) if (r := self.result(c)) is not None
             ),
         }
-        atomic_write_text(self.out / "results.json", json.dumps(results, indent=2))
-        atomic_write_text(self.out / "results.md", results_table(results))
-        atomic_write_text(self.out / "results.readme.json", json.dumps(readme_json(results), indent=2))
+        atomic.write_text(self.out / "results.json", json.dumps(results, indent=2))
+        atomic.write_text(self.out / "results.md", results_table(results))
+        atomic.write_text(self.out / "results.readme.json", json.dumps(readme_json(results), indent=2))
         plot_results(results, self.out / "results.png")
         return results
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from deco import atomic
 from deco.constants import (
     ACTION,
     CAMERAS,
@@ -57,10 +58,7 @@ TASKS_FILE = "tasks.json"
 def write_task_names(root: str | Path, names: list[str]) -> Path:
     """Write `tasks.json` (the name of every task index) into a DECO-50 folder; returns its path."""
     path = Path(root) / TASKS_FILE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{TASKS_FILE}.{uuid.uuid4().hex}")
-    tmp.write_text(json.dumps({"tasks": [str(n) for n in names]}, indent=1))
-    os.replace(tmp, path)
+    atomic.write_json(path, {"tasks": [str(n) for n in names]}, indent=1)
     return path
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from deco import atomic
 from deco.constants import (
     ACTION,
     CAMERAS,
@@ -30,7 +31,6 @@ from deco.data.lerobot_format import (
     INFO_PATH,
     STATS_PATH,
     VIDEO_PATH,
-    atomic_write_json,
     next_file,
 )
 from deco.data.lerobot_stats import StatsAccumulator, stats_to_json
@@ -409,7 +409,7 @@ class LeRobotWriter:
         pd.DataFrame({"task_index": list(range(len(self.tasks)))}, index=self.tasks).to_parquet(
             meta / "tasks.parquet"
         )
-        atomic_write_json(stats_to_json(self._stats.aggregate()), self._tmp / STATS_PATH)
+        atomic.write_json(self._tmp / STATS_PATH, stats_to_json(self._stats.aggregate()), indent=4)
         info = {
             "codebase_version": CODEBASE_VERSION,
             "robot_type": self.robot_type,
@@ -425,7 +425,7 @@ class LeRobotWriter:
             "video_path": VIDEO_PATH if self.video else None,
             "features": self._features(),
         }
-        atomic_write_json(info, self._tmp / INFO_PATH)
+        atomic.write_json(self._tmp / INFO_PATH, info, indent=4)
         if self.root.exists():
             shutil.rmtree(self.root)
         os.replace(self._tmp, self.root)

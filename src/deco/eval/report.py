@@ -6,15 +6,13 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import uuid
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from deco import atomic
 from deco.eval.rollout import EpisodeResult
 
 
@@ -103,18 +101,6 @@ def write_report(
         "episodes": [r.to_json() for r in results],
     }
     paths = {"eval_info": out / "eval_info.json", "summary": out / "summary.md"}
-    atomic_write_text(paths["eval_info"], json.dumps(info, indent=2))
-    atomic_write_text(paths["summary"], summary["table"] + "\n")
+    atomic.write_json(paths["eval_info"], info)
+    atomic.write_text(paths["summary"], summary["table"] + "\n")
     return paths
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write through a uniquely named temporary file and a rename: a reader (another process included)
-    never sees a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -41,6 +41,13 @@ from deco.train.optim import EMA, IndexBatches, StepBatches, make_optimizer, mak
 from deco.train.state import load_training_state, save_training_state
 
 
+def autocast(device: torch.device, precision: str):
+    """The forward pass's autocast context for TrainConfig.precision on `device`."""
+    if precision == "bf16" or (precision == "auto" and device.type == "cuda"):
+        return torch.autocast(device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """What `deco train` was asked to do."""
@@ -365,9 +372,7 @@ class Trainer:
         return total
 
     def _autocast(self):
-        if self.world.device.type == "cuda":
-            return torch.autocast("cuda", dtype=torch.bfloat16)
-        return contextlib.nullcontext()
+        return autocast(self.world.device, self.cfg.precision)
 
     def loader(self, epoch: int, start_step: int):
         self.train_set.set_epoch(epoch)
@@ -550,4 +555,4 @@ def train(spec: RunSpec) -> Path:
     return trainer.fit()
 
 
-__all__ = ["RunSpec", "Trainer", "latest_checkpoint", "train"]
+__all__ = ["RunSpec", "Trainer", "autocast", "latest_checkpoint", "train"]
