@@ -19,8 +19,9 @@ from deco.cli import main
 from deco.config import get_preset
 from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.model.deco import DECO
+from deco.observation import observation_features
 from deco.policy import DecoPolicy
-from deco.runtime import PolicyRuntime, observation_features
+from deco.runtime import PolicyRuntime
 from helpers import varied_stats, wake
 
 TOLERANCE = 1e-4  # max abs action difference to eager fp32 PyTorch for the same noise
@@ -89,7 +90,7 @@ def test_cli_export_writes_the_graphs_and_their_description(exports, checkpoints
         spec = json.loads((folder / SPEC_FILE).read_text())
         ckpt, adapter = checkpoints[name]
         torch_policy = DecoPolicy.from_checkpoint(ckpt, adapter=adapter)
-        features = observation_features(torch_policy, "letterbox")
+        features = observation_features(torch_policy)
         assert [i["name"] for i in spec["encode"]["inputs"]] == list(features)
         assert spec["checkpoint_config"]["weights_sha256"] == read_checkpoint_config(ckpt)["weights_sha256"]
         assert spec["checkpoint_config"]["model"]["adapter_rank"] == torch_policy.cfg.adapter_rank

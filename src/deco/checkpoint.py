@@ -34,6 +34,7 @@ from safetensors.torch import load_file, save_file
 from deco import atomic
 from deco.config import model_config_from_dict, to_dict
 from deco.model.deco import DECO, is_plugin_parameter
+from deco.model.networks import build_network  # DECO, or a baseline (DP, ACT) by cfg.policy
 
 CHECKPOINT_FORMAT = "deco-checkpoint"
 ADAPTER_FORMAT = "deco-adapter"
@@ -256,8 +257,6 @@ def build_model(model_cfg: Mapping[str, Any], where: Path) -> DECO:
     the weights come from the checkpoint, and an untrusted file must not make us fetch or read others."""
     try:
         cfg = model_config_from_dict({**model_cfg, "pretrained": None})
-        from deco.baselines.policies import build_network  # DECO, or a baseline (DP, ACT) by cfg.policy
-
         return build_network(cfg)
     except (TypeError, ValueError, KeyError, AttributeError, OverflowError, RuntimeError) as err:
         raise CheckpointError(f"{where}: the model section is not a valid model config ({err})") from None

@@ -3,7 +3,8 @@
 Every field has a one-line comment; `__post_init__` checks values loudly. Presets are Python: the
 paper's DECO-50 family (`deco`, `deco-cs`, `deco-ds`, `deco-p`, `deco-ds-permuted`, `deco-r18`,
 `deco-p-r18`), shapes of the reference's simulation configs (`univtac`, `univtac-p`, `libero`,
-`robotwin`), a CPU-sized `sim-small` family, and a tiny `debug` family for tests.
+`robotwin`), a CPU-sized `sim-small` family, and a tiny `debug` family for tests; and the baselines'
+(`dp`, `dp-t`, `act` and their `sim-small-*`, `debug-*` sizes), whose configs are in deco.baselines.config.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import difflib
 import json
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+from deco.baselines.config import CONFIG_CLASSES, ACTConfig, BaselineConfig, DPConfig
 
 Backbone = Literal["resnet18", "resnet34"]
 TactileKind = Literal["none", "taxels", "images", "coupled"]
@@ -320,7 +323,62 @@ PRESETS: dict[str, Preset] = {
         ),
     ]
 }
-from deco.baselines.config import baseline_presets as _baseline_presets  # noqa: E402 (reads the names above)
+
+
+def _baseline_presets() -> list[Preset]:
+    """`dp`, `dp-t`, `act` (paper scale), `sim-small-*` (CPU-sized, DECO-Sim's image size, views and chunk
+    as `sim-small`), `debug-*` (tiny, for tests)."""
+    dp_train = dict(time_sampling="uniform", num_steps=10)  # uniform DDPM steps; 10 DDIM steps (paper)
+    shapes = lambda src: {k: src[k] for k in ("image_size", "chunk_size", "num_tasks") if k in src}  # noqa: E731
+    small = shapes(_SMALL)
+    debug = dict(shapes(_DEBUG), image_size=(32, 32))  # 1x1 trunk features: the tests stay fast
+    small_dp = dict(small, down_dims=(96, 192, 384), step_embed_dim=64)  # about sim-small's size
+    debug_dp = dict(debug, down_dims=(32, 64), step_embed_dim=16, keypoints=8, tactile_hidden=32)
+    small_act = dict(small, trunk_norm="batch", dim=256, heads=4, ffn_dim=1024, encoder_layers=2)
+    debug_act = dict(
+        debug, trunk_norm="batch", dim=32, heads=2, ffn_dim=64, encoder_layers=1, vae_encoder_layers=1
+    )
+    small_act.update(vae_encoder_layers=2, latent_dim=16)
+    taxels = dict(tactile="taxels")
+    p_train, s_train, d_train = TrainConfig(lr_min=1e-6), _SMALL_TRAIN, _DEBUG_TRAIN
+    dp_scratch = dict(stage="scratch", **dp_train)
+    return [
+        Preset(
+            "dp",
+            DPConfig(),
+            TrainConfig(lr_min=1e-6, **dp_train),
+            "Diffusion Policy (ResNet-18, U-Net 256/512/1024)",
+        ),
+        Preset(
+            "dp-t",
+            DPConfig(**taxels),
+            TrainConfig(lr_min=1e-6, **dp_scratch),
+            "DP.t: DP with DECO's taxel encoder",
+        ),
+        Preset(
+            "act",
+            ACTConfig(),
+            p_train,
+            "ACT (ResNet-18, CVAE, 1 decoder layer); --set pretrained=torchvision",
+        ),
+        Preset("sim-small-dp", DPConfig(**small_dp), TrainConfig(**s_train, **dp_train), "CPU-sized DP"),
+        Preset(
+            "sim-small-dp-t",
+            DPConfig(**small_dp, **taxels),
+            TrainConfig(**s_train, **dp_scratch),
+            "CPU-sized DP.t",
+        ),
+        Preset("sim-small-act", ACTConfig(**small_act), TrainConfig(**s_train), "CPU-sized ACT"),
+        Preset("debug-dp", DPConfig(**debug_dp), TrainConfig(**d_train, **dp_train), "tiny DP, for tests"),
+        Preset(
+            "debug-dp-t",
+            DPConfig(**debug_dp, **taxels),
+            TrainConfig(**d_train, **dp_scratch),
+            "tiny DP.t, for tests",
+        ),
+        Preset("debug-act", ACTConfig(**debug_act), TrainConfig(**d_train), "tiny ACT, for tests"),
+    ]
+
 
 PRESETS.update((p.name, p) for p in _baseline_presets())  # DP, DP.t, ACT
 
@@ -348,12 +406,17 @@ def _from_dict(cls: type, data: dict[str, Any]) -> Any:
     return cls(**kw)
 
 
-def model_config_from_dict(data: dict[str, Any]) -> ModelConfig:
-    if data.get("policy", "deco") != "deco":  # a baseline's config (DP, ACT)
-        from deco.baselines.config import baseline_config_from_dict
-
-        return baseline_config_from_dict(data)
-    return _from_dict(ModelConfig, data)
+def model_config_from_dict(data: dict[str, Any]) -> ModelConfig | BaselineConfig:
+    """A model config from its `to_dict` form (config.json's "model"): DECO's, or a baseline's by its
+    `policy` field."""
+    kind = data.get("policy", "deco")
+    if kind == "deco":
+        return _from_dict(ModelConfig, data)
+    if kind not in CONFIG_CLASSES:
+        raise ValueError(
+            f"unknown policy {kind!r} in a model config; known: deco, {', '.join(CONFIG_CLASSES)}"
+        )
+    return _from_dict(CONFIG_CLASSES[kind], data)
 
 
 def train_config_from_dict(data: dict[str, Any]) -> TrainConfig:

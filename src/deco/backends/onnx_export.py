@@ -48,10 +48,10 @@ _DTYPES = {
 
 def observation_inputs(policy: DecoPolicy) -> list[dict[str, Any]]:
     """The encode graph's inputs: one per batch key the policy reads, as `PolicyRuntime.to_batch` makes it."""
-    from deco.runtime import observation_features
+    from deco.observation import observation_features
 
     inputs = []
-    for key, f in observation_features(policy, "letterbox").items():
+    for key, f in observation_features(policy).items():
         dtype = _DTYPES[f.kind][0]
         shape: list[Any] = ["B"]
         if f.kind == "image":

@@ -1,9 +1,10 @@
-"""Configs and presets of the paper's baselines: Diffusion Policy (DP), DP.t and ACT.
+"""Configs of the paper's baselines: Diffusion Policy (DP), DP.t and ACT (their presets are in deco.config).
 
 Each config carries the fields the shared data pipeline, runtime and server read from a DECO
 `ModelConfig` (action/state dims, chunk size, views, image size, tasks, tactile), plus its own network
 fields, and a `policy` field that names the policy class in `config.json` ("dp" or "act"; a DECO
-`ModelConfig` reports "deco"). Nothing here imports torch, so `deco --help` stays cheap.
+`ModelConfig` reports "deco"). Nothing here imports torch, and of the package only deco.constants: deco.config reads
+these classes.
 
 Parameter counts at paper scale are pinned, with their sources, in tests/test_baselines.py.
 """
@@ -171,72 +172,3 @@ class ACTConfig(_Common):
 
 BaselineConfig = DPConfig | ACTConfig
 CONFIG_CLASSES: dict[str, type] = {"dp": DPConfig, "act": ACTConfig}
-
-
-def baseline_config_from_dict(data: dict) -> BaselineConfig:
-    """The config of a baseline from its `to_dict` form (config.json's "model")."""
-    from deco.config import _from_dict
-
-    kind = data.get("policy")
-    if kind not in CONFIG_CLASSES:
-        raise ValueError(
-            f"unknown policy {kind!r} in a model config; known: deco, {', '.join(CONFIG_CLASSES)}"
-        )
-    return _from_dict(CONFIG_CLASSES[kind], data)
-
-
-def baseline_presets() -> list:
-    """`dp`, `dp-t`, `act` (paper scale), `sim-small-*` (CPU-sized, DECO-Sim's image size, views and chunk
-    as `sim-small`), `debug-*` (tiny, for tests)."""
-    from deco.config import _DEBUG, _DEBUG_TRAIN, _SMALL, _SMALL_TRAIN, Preset, TrainConfig
-
-    dp_train = dict(time_sampling="uniform", num_steps=10)  # uniform DDPM steps; 10 DDIM steps (paper)
-    shapes = lambda src: {k: src[k] for k in ("image_size", "chunk_size", "num_tasks") if k in src}  # noqa: E731
-    small = shapes(_SMALL)
-    debug = dict(shapes(_DEBUG), image_size=(32, 32))  # 1x1 trunk features: the tests stay fast
-    small_dp = dict(small, down_dims=(96, 192, 384), step_embed_dim=64)  # about sim-small's size
-    debug_dp = dict(debug, down_dims=(32, 64), step_embed_dim=16, keypoints=8, tactile_hidden=32)
-    small_act = dict(small, trunk_norm="batch", dim=256, heads=4, ffn_dim=1024, encoder_layers=2)
-    debug_act = dict(
-        debug, trunk_norm="batch", dim=32, heads=2, ffn_dim=64, encoder_layers=1, vae_encoder_layers=1
-    )
-    small_act.update(vae_encoder_layers=2, latent_dim=16)
-    taxels = dict(tactile="taxels")
-    p_train, s_train, d_train = TrainConfig(lr_min=1e-6), _SMALL_TRAIN, _DEBUG_TRAIN
-    dp_scratch = dict(stage="scratch", **dp_train)
-    return [
-        Preset(
-            "dp",
-            DPConfig(),
-            TrainConfig(lr_min=1e-6, **dp_train),
-            "Diffusion Policy (ResNet-18, U-Net 256/512/1024)",
-        ),
-        Preset(
-            "dp-t",
-            DPConfig(**taxels),
-            TrainConfig(lr_min=1e-6, **dp_scratch),
-            "DP.t: DP with DECO's taxel encoder",
-        ),
-        Preset(
-            "act",
-            ACTConfig(),
-            p_train,
-            "ACT (ResNet-18, CVAE, 1 decoder layer); --set pretrained=torchvision",
-        ),
-        Preset("sim-small-dp", DPConfig(**small_dp), TrainConfig(**s_train, **dp_train), "CPU-sized DP"),
-        Preset(
-            "sim-small-dp-t",
-            DPConfig(**small_dp, **taxels),
-            TrainConfig(**s_train, **dp_scratch),
-            "CPU-sized DP.t",
-        ),
-        Preset("sim-small-act", ACTConfig(**small_act), TrainConfig(**s_train), "CPU-sized ACT"),
-        Preset("debug-dp", DPConfig(**debug_dp), TrainConfig(**d_train, **dp_train), "tiny DP, for tests"),
-        Preset(
-            "debug-dp-t",
-            DPConfig(**debug_dp, **taxels),
-            TrainConfig(**d_train, **dp_scratch),
-            "tiny DP.t, for tests",
-        ),
-        Preset("debug-act", ACTConfig(**debug_act), TrainConfig(**d_train), "tiny ACT, for tests"),
-    ]

@@ -1,7 +1,6 @@
-"""One factory for every policy kind (DECO, DP, ACT): network, policy and checkpoint loading.
+"""One factory for every policy kind (DECO, DP, ACT): policy and checkpoint loading.
 
-The kind is the model config's `policy` ("deco" for a DECO `ModelConfig`, "dp" or "act" for the
-configs in deco.baselines.config), stored in every checkpoint's config.json.
+The kind is the model config's `policy` (deco.model.networks, which builds the plain networks).
 """
 
 from __future__ import annotations
@@ -13,36 +12,15 @@ from typing import Any
 import torch
 from torch import nn
 
-POLICY_KINDS = ("deco", "dp", "act")
+from deco.model.networks import POLICY_KINDS, build_network, policy_kind
 
-
-def _kind(cfg: Any) -> str:
-    kind = getattr(cfg, "policy", None)
-    if kind not in POLICY_KINDS:
-        raise ValueError(f"unknown policy kind {kind!r} of {type(cfg).__name__}; known: {POLICY_KINDS}")
-    return kind
-
-
-def build_network(cfg: Any) -> nn.Module:
-    """The plain network of a model config."""
-    kind = _kind(cfg)
-    if kind == "dp":
-        from deco.model.diffusion_policy import DiffusionPolicyNet
-
-        return DiffusionPolicyNet(cfg)
-    if kind == "act":
-        from deco.model.act import ACTNet
-
-        return ACTNet(cfg)
-    from deco.model.deco import DECO
-
-    return DECO(cfg)
+__all__ = ["POLICY_KINDS", "baseline_info", "build_network", "load_policy", "make_policy", "policy_class"]
 
 
 def policy_class(cfg: Any) -> type:
     """DecoPolicy, DiffusionPolicy or ACTPolicy: the same interface (compute_loss/forward,
     predict_action_chunk, normalizer, cfg, checkpoint_config, from_checkpoint)."""
-    kind = _kind(cfg)
+    kind = policy_kind(cfg)
     if kind == "dp":
         from deco.baselines.dp import DiffusionPolicy
 

@@ -42,7 +42,8 @@ from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from deco.runtime import NonFiniteActionError, ObservationError, PolicyRuntime, check_actions
+from deco.observation import ObservationError
+from deco.runtime import NonFiniteActionError, PolicyRuntime, check_actions
 from deco.serve import wire
 from deco.serve.batching import Batcher
 
