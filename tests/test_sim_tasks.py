@@ -140,11 +140,14 @@ def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
     seat, steps = env.task.seat_depth, []
     while not env.task.broken:
         obs, *_ = env.step(deep.select_action(obs))
-        steps.append((env.task.travel(env.data), env.task.seat_force(env.data)))
-    past = [(t, f) for t, f in steps if t > seat]
+        spring = float(env.data.qfrc_spring[env.task.dadr])  # what MuJoCo's tendon spring pushes back with
+        steps.append((env.task.travel(env.data), env.task.seat_force(env.data), spring))
+    past = [s for s in steps if s[0] > seat]
     assert len(past) >= 8  # control steps from the seat to the break
     assert past[-1][0] - seat > 0.8 * BREAK_FORCE / SEAT_STIFFNESS  # the plug moved on past its seat
-    assert all(f <= SEAT_STIFFNESS * (t - seat) + 1e-9 for t, f in past)
+    # The task's seat force is the physics' (to the last substep's motion), and nothing pushes back above it.
+    assert all(abs(f - spring) < 0.1 for _, f, spring in past)
+    assert all(abs(spring) < 1e-9 for t, _, spring in steps if t < seat - 1e-4)
 
 
 def test_blind_experts_never_see_the_taxels():

@@ -12,7 +12,7 @@ import torch
 from safetensors.torch import load_file
 
 from deco.checkpoint import CheckpointError, load_model, load_with_adapter, save_checkpoint
-from deco.config import get_preset
+from deco.config import TrainConfig, get_preset
 from deco.data.synthetic import write_synthetic_deco50
 from deco.model import DECO, is_plugin_parameter
 from deco.train.trainer import latest_checkpoint
@@ -316,7 +316,6 @@ def test_shape_mismatch_names_the_set_keys_that_fix_it(dataset, tmp_path):
 
 
 def test_fused_adamw_makes_the_per_tensor_update():
-    from deco.config import TrainConfig
     from deco.train.optim import make_optimizer
 
     torch.manual_seed(0)
@@ -351,4 +350,4 @@ def test_bf16_autocast_trains_on_the_cpu_when_asked(dataset, tmp_path):
               if "train/loss" in line]  # fmt: skip
     assert losses and all(math.isfinite(x) for x in losses)
     with pytest.raises(ValueError, match="precision"):
-        get_preset("debug").train.__class__(precision="fp16")
+        TrainConfig(precision="fp16")

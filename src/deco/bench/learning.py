@@ -156,7 +156,7 @@ class LearningBenchmark:
         return json.loads(path.read_text()) if path.is_file() else None
 
     def _finish(self, cell: str, result: dict) -> dict:
-        atomic.write_text(self._done(cell), json.dumps(result, indent=2))
+        atomic.write_json(self._done(cell), result)
         return result
 
     # ---- cells -------------------------------------------------------------------------------------
@@ -171,7 +171,7 @@ class LearningBenchmark:
                 f"{recipe_file.read_text()}); use another --out or remove it"
             )
         if not recipe_file.is_file():
-            atomic.write_text(recipe_file, json.dumps(shared, indent=2))
+            atomic.write_json(recipe_file, shared)
         for p in self.recipe.policies:
             done = self.result(f"train:{p.name}")
             if done is not None and (done["preset"], done["steps"]) != (p.preset, p.steps):
@@ -216,7 +216,7 @@ class LearningBenchmark:
     def _add_time_before(self, policy: str, wall_s: float, cpu_s: float) -> None:
         t = self._time_before(policy)
         t = {"wall_s": t["wall_s"] + wall_s, "cpu_s": t["cpu_s"] + cpu_s, "parts": t["parts"] + 1}
-        atomic.write_text(self.run_dir(policy) / "interrupted_time.json", json.dumps(t))
+        atomic.write_json(self.run_dir(policy) / "interrupted_time.json", t)
 
     def record(self, task: str) -> dict:
         from deco.sim.record import record_demos
@@ -343,9 +343,9 @@ class LearningBenchmark:
                 r["cpu_s"] for c in cell_names(self.recipe) if (r := self.result(c)) is not None
             ),
         }
-        atomic.write_text(self.out / "results.json", json.dumps(results, indent=2))
+        atomic.write_json(self.out / "results.json", results)
         atomic.write_text(self.out / "results.md", results_table(results))
-        atomic.write_text(self.out / "results.readme.json", json.dumps(readme_json(results), indent=2))
+        atomic.write_json(self.out / "results.readme.json", readme_json(results))
         plot_results(results, self.out / "results.png")
         return results
 

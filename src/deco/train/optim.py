@@ -13,9 +13,9 @@ from deco.config import TrainConfig
 
 
 def make_optimizer(params: list[nn.Parameter], cfg: TrainConfig) -> torch.optim.AdamW:
-    """AdamW, fused (one kernel over every tensor) where all parameters sit on a CPU or a CUDA device: the
-    same update as the per-tensor loop to rounding, 2.7x faster on a CPU for sim-small's 175 tensors
-    (171 against 456 ms a step, 1 thread)."""
+    """AdamW, fused (one kernel over every tensor) where all parameters are fp32 on a CPU or a CUDA device:
+    the same update as the per-tensor loop to rounding, in a fraction of its time for a model of many
+    tensors."""
     if not params:
         raise ValueError("no trainable parameters: check the stage and the model's adapters")
     fused = all(p.device.type in ("cpu", "cuda") and p.dtype == torch.float32 for p in params)
