@@ -58,6 +58,42 @@ def test_compute_stats_matches_numpy(root, tmp_path):
     ]
 
 
+def _taxel_stats(left_max: float) -> dict:
+    vec = {"mean": [0.0] * 28, "std": [1.0] * 28}
+    return {OBS_STATE: vec, ACTION: vec, tactile_key("left"): {"max": left_max, "min": 0.0}}
+
+
+def test_tactile_scales_by_max_or_by_log_and_stays_in_unit_range():
+    import torch
+
+    raw = torch.tensor([0.0, 45.0, 237.0, 4095.0, 5000.0])
+    linear = Normalizer(_taxel_stats(4095.0), 28, 28, tactile_sensors=("left",))
+    torch.testing.assert_close(linear.scale_tactile("left", raw), (raw / 4095.0).clamp(0, 1))
+    log = Normalizer(_taxel_stats(4095.0), 28, 28, tactile_sensors=("left",), tactile_scale="log")
+    got = log.scale_tactile("left", raw)
+    want = torch.tensor([0.0, np.log1p(45) / np.log1p(4095), np.log1p(237) / np.log1p(4095), 1.0, 1.0])
+    torch.testing.assert_close(got, want.float())
+    # light contact (a plug on its seat spring) reads far from zero, a saturated grasp still reads 1
+    assert got[1] > 0.4 and linear.scale_tactile("left", raw)[1] < 0.02
+    with pytest.raises(ValueError, match="tactile scale"):
+        Normalizer(_taxel_stats(4095.0), 28, 28, tactile_sensors=("left",), tactile_scale="sqrt")
+
+
+def test_policies_take_the_tactile_scale_from_their_model_config():
+    from deco.config import ModelConfig, get_preset
+    from deco.model import DECO
+    from deco.policy import DecoPolicy
+
+    assert get_preset("deco-p").model.tactile_scale == "max"  # the DECO-50 recipe
+    assert {get_preset(n).model.tactile_scale for n in ("sim-small-p", "sim-small-ds", "sim-small-dp-t")} == {"log"}
+    cfg = ModelConfig(**{**get_preset("debug-ds").model.__dict__, "tactile_scale": "log"})
+    stats = {**_taxel_stats(100.0), tactile_key("right"): {"max": 100.0, "min": 0.0}}
+    policy = DecoPolicy(DECO(cfg), stats, tactile_sensors=("left", "right"))
+    assert policy.normalizer.tactile_scale == "log"
+    with pytest.raises(ValueError, match="tactile_scale"):
+        ModelConfig(tactile_scale="sqrt")
+
+
 def test_deco_stats_command(root, tmp_path, capsys):
     path, written = root
     out = tmp_path / "stats.json"

@@ -20,6 +20,7 @@ from deco.baselines.config import CONFIG_CLASSES, ACTConfig, BaselineConfig, DPC
 Backbone = Literal["resnet18", "resnet34"]
 TactileKind = Literal["none", "taxels", "images", "coupled"]
 Pathway = Literal["decoupled", "permuted"]
+TactileScale = Literal["max", "log"]
 Stage = Literal["vision", "plugin", "scratch"]
 
 
@@ -44,6 +45,7 @@ class ModelConfig:
     tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
     tactile_sensors: int = 2  # taxel arrays / tactile cameras (one per hand)
     tactile_hidden: int = 512  # hidden width of the all-taxel MLP
+    tactile_scale: TactileScale = "max"  # taxels into [0, 1]: x / max (DECO-50) or log1p(x) / log1p(max)
     tactile_region_embedding: bool = False  # learned embedding per tactile token (off in the paper)
     tactile_image_size: tuple[int, int] = (180, 240)  # (h, w) of tactile images
     tactile_backbone: Backbone = "resnet18"  # trunk for tactile images
@@ -77,6 +79,8 @@ class ModelConfig:
                 )
         if len(self.image_size) != 2 or min(self.image_size) < 32:
             raise ValueError(f"image_size must be (H, W) with both >= 32, got {self.image_size}")
+        if self.tactile_scale not in ("max", "log"):
+            raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose 'max' or 'log'")
 
     @property
     def head_dim(self) -> int:
@@ -191,6 +195,9 @@ _SCRATCH_TRAIN = TrainConfig(stage="scratch", lr_min=5e-6)
 # 4 blocks of width 256; 3x3 image tokens per view. 72x96 trains 1.45x faster than 96x128 here
 # (0.61 against 0.88 s per step of 16 on 2 cores), so the benchmark's budget buys 3x the steps.
 _SMALL = dict(image_size=(72, 96), backbone="resnet18", dim=256, heads=4, depth=4, num_tasks=4)
+# DECO-Sim's pads saturate (4095) in power grasps, while a plug seating on its spring reads 40-240
+# counts: x / max would leave that signal in the bottom 1-6% of the input. The log keeps it in 45-65%.
+_SIM_TOUCH = dict(tactile_scale="log")
 _SMALL_TRAIN = dict(
     lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500, resize="resize"
 )
@@ -273,20 +280,20 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "sim-small-p",
-            ModelConfig(**_SMALL, **_PLUGIN),
+            ModelConfig(**_SMALL, **_PLUGIN, **_SIM_TOUCH),
             TrainConfig(stage="plugin", **_SMALL_TRAIN),
             "CPU-sized DECO.p: frozen sim-small + tactile adapter",
             base="sim-small",
         ),
         Preset(
             "sim-small-ds",
-            ModelConfig(**_SMALL, **_TAXELS),
+            ModelConfig(**_SMALL, **_TAXELS, **_SIM_TOUCH),
             TrainConfig(stage="scratch", **_SMALL_TRAIN),
             "CPU-sized DECO.ds: taxel encoder + tactile cross-attention, trained from scratch",
         ),
         Preset(
             "sim-small-cs",
-            ModelConfig(**_SMALL, tactile="coupled"),
+            ModelConfig(**_SMALL, tactile="coupled", **_SIM_TOUCH),
             TrainConfig(stage="scratch", **_SMALL_TRAIN),
             "CPU-sized DECO.cs: raw taxels joined to the state (AdaLN), trained from scratch",
         ),
@@ -364,7 +371,7 @@ def _baseline_presets() -> list[Preset]:
         Preset("sim-small-dp", DPConfig(**small_dp), TrainConfig(**s_train, **dp_train), "CPU-sized DP"),
         Preset(
             "sim-small-dp-t",
-            DPConfig(**small_dp, **taxels),
+            DPConfig(**small_dp, **taxels, **_SIM_TOUCH),
             TrainConfig(**s_train, **dp_scratch),
             "CPU-sized DP.t",
         ),

@@ -76,7 +76,9 @@ class DecoPolicy(nn.Module):
         self.cameras = tuple(cameras)
         self.tactile_sensors = tuple(tactile_sensors) if cfg.uses_tactile else ()
         taxel_sensors = self.tactile_sensors if cfg.tactile in ("taxels", "coupled") else ()
-        self.normalizer = Normalizer(stats, cfg.state_dim, cfg.action_dim, taxel_sensors)
+        self.normalizer = Normalizer(
+            stats, cfg.state_dim, cfg.action_dim, taxel_sensors, tactile_scale=cfg.tactile_scale
+        )
         self.num_steps = num_steps
         self.schedule_kind = schedule
         self.time_sampling = time_sampling

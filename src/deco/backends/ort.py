@@ -108,7 +108,13 @@ class OnnxPolicy:
         check_policy_args(self.cfg, self.cameras, self.tactile_sensors, self.num_steps, self.schedule_kind)
         self.adapter_sha256: str | None = spec.get("adapter_sha256")
         taxel_sensors = self.tactile_sensors if self.cfg.tactile in ("taxels", "coupled") else ()
-        self.normalizer = Normalizer(spec["stats"], self.cfg.state_dim, self.cfg.action_dim, taxel_sensors)
+        self.normalizer = Normalizer(
+            spec["stats"],
+            self.cfg.state_dim,
+            self.cfg.action_dim,
+            taxel_sensors,
+            tactile_scale=self.cfg.tactile_scale,
+        )
         self.times = [float(t) for t in spec["schedule"]]  # float32 values, as DecoPolicy.schedule()
         self.encode_inputs: list[dict[str, Any]] = spec["encode"]["inputs"]
         self.velocity_inputs = [s["name"] for s in spec["velocity"]["inputs"]]

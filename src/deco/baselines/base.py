@@ -43,7 +43,12 @@ class BaselinePolicy(nn.Module):
         self.cameras = tuple(cameras)
         self.tactile_sensors = tuple(tactile_sensors) if cfg.uses_tactile else ()
         self.normalizer = Normalizer(
-            stats, cfg.state_dim, cfg.action_dim, self.tactile_sensors, mode=self.norm_mode
+            stats,
+            cfg.state_dim,
+            cfg.action_dim,
+            self.tactile_sensors,
+            mode=self.norm_mode,
+            tactile_scale=cfg.tactile_scale,
         )
         self.num_steps = num_steps
         self.schedule_kind = schedule

@@ -44,6 +44,7 @@ class _Common:
     adapter_rank = 0  # no plug-in adapters: the plug-in stage refuses these models
     prompt_dim = 0  # no language prompts
     tactile_image_size = (0, 0)  # taxels only
+    tactile_scale = "max"  # how the normaliser scales taxels (DPConfig makes it a field)
 
     @property
     def uses_tactile(self) -> bool:
@@ -83,9 +84,12 @@ class DPConfig(_Common):
     tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
     tactile_sensors: int = 2  # taxel arrays (one per hand)
     tactile_hidden: int = 512  # hidden width of the taxel encoder's all-taxel MLP
+    tactile_scale: Literal["max", "log"] = "max"  # as DECO's ModelConfig.tactile_scale
 
     def __post_init__(self) -> None:
         _check_common(self)
+        if self.tactile_scale not in ("max", "log"):
+            raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose 'max' or 'log'")
         if not self.down_dims or min(self.down_dims) < 1:
             raise ValueError(f"down_dims must be positive widths, got {self.down_dims}")
         if any(d % self.n_groups for d in self.down_dims):

@@ -22,6 +22,7 @@ import torch
 from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE
 
 NormMode = Literal["mean_std", "min_max"]
+TactileScale = Literal["max", "log"]
 _EPS = 1e-8
 
 
@@ -46,7 +47,9 @@ class Normalizer(torch.nn.Module):
 
     mean_std: (x - mean) / std (std clamped to >= 1e-8), as in every shipped reference config.
     min_max:  2 (x - min) / (max - min) - 1, into [-1, 1].
-    Tactile:  x / max per sensor, clamped to [0, 1] (the DECO-50 recipe).
+    Tactile:  x / max per sensor, clamped to [0, 1] (the DECO-50 recipe); or, with tactile_scale="log",
+              log1p(x) / log1p(max), which keeps light contact far from zero when firm grasps saturate
+              the sensor (raw readings are counts >= 0).
     """
 
     def __init__(
@@ -56,11 +59,15 @@ class Normalizer(torch.nn.Module):
         action_dim: int,
         tactile_sensors: Sequence[str] = (),
         mode: NormMode = "mean_std",
+        tactile_scale: TactileScale = "max",
     ) -> None:
         super().__init__()
         if mode not in ("mean_std", "min_max"):
             raise ValueError(f"unknown normalisation mode {mode!r}; choose 'mean_std' or 'min_max'")
+        if tactile_scale not in ("max", "log"):
+            raise ValueError(f"unknown tactile scale {tactile_scale!r}; choose 'max' or 'log'")
         self.mode = mode
+        self.tactile_scale = tactile_scale
         self.tactile_sensors = tuple(tactile_sensors)
         for feature, dim, name in ((OBS_STATE, state_dim, "state"), (ACTION, action_dim, "action")):
             if dim == 0:  # a model without state conditioning needs no state statistics
@@ -100,4 +107,7 @@ class Normalizer(torch.nn.Module):
 
     def scale_tactile(self, sensor: str, x: torch.Tensor) -> torch.Tensor:
         i = self.tactile_sensors.index(sensor)
-        return (x / self.tactile_max[i]).clamp(0.0, 1.0)
+        m = self.tactile_max[i]
+        if self.tactile_scale == "log":
+            return (torch.log1p(x.clamp_min(0.0)) / torch.log1p(m)).clamp(0.0, 1.0)
+        return (x / m).clamp(0.0, 1.0)
