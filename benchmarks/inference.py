@@ -7,9 +7,10 @@
 Random weights (no download); the same numerics as a trained model. What init zeroes (the action head,
 the adapters' up-projections, the tactile values) is randomised too, so that every action depends on every
 part of the network and the max action difference between backends measures all of it. fp32 on the CPU;
-on CUDA fp32 and bf16 autocast. Backends (CPU, DECO presets): eager torch and onnxruntime (the policy
-exported with `deco.backends.onnx_export`, the export's time printed once per preset); each backend line
-gives the max |action - eager fp32 action| over the timed chunks for the same noise, and its speed-up.
+on CUDA fp32 and bf16 autocast. Backends (CPU, DECO presets): eager torch, and on the policy exported with
+`deco.backends.onnx_export` (the export's time printed once per preset) onnxruntime, openvino (fp32) and
+openvino-bf16; each backend line gives the max |action - eager fp32 action| over the timed chunks for the
+same noise, and its speed-up.
 """
 
 from __future__ import annotations
@@ -69,9 +70,13 @@ def wake(policy: torch.nn.Module, seed: int = 0) -> None:
 
 
 def default_backends() -> list[str]:
-    """torch, and onnxruntime when it (and onnx, for the export) can be imported."""
-    have_ort = all(importlib.util.find_spec(m) is not None for m in ("onnx", "onnxruntime"))
-    return ["torch", "onnxruntime"] if have_ort else ["torch"]
+    """torch, and each exported backend whose packages (onnx for the export, and its runtime) import."""
+    have = lambda *mods: all(importlib.util.find_spec(m) is not None for m in ("onnx", *mods))  # noqa: E731
+    return (
+        ["torch"]
+        + (["onnxruntime"] if have("onnxruntime") else [])
+        + (["openvino", "openvino-bf16"] if have("openvino") else [])
+    )
 
 
 def time_chunks(
@@ -102,14 +107,27 @@ def max_diff(chunks: list[np.ndarray], reference: list[np.ndarray]) -> float:
     return max(float(np.abs(a - r).max()) for a, r in zip(chunks, reference))
 
 
-def export_onnx(policy: torch.nn.Module, folder: Path):
-    """The policy exported to `folder` and loaded on ONNX Runtime, and the seconds that took."""
+def export_onnx(policy: torch.nn.Module, folder: Path) -> float:
+    """The policy exported to `folder`; the seconds that took."""
     from deco.backends.onnx_export import export_policy
-    from deco.backends.ort import OnnxPolicy
 
     t0 = time.perf_counter()
     export_policy(policy, folder)
-    return OnnxPolicy(folder), time.perf_counter() - t0
+    return time.perf_counter() - t0
+
+
+def load_exported(folder: Path, backends: list[str]) -> dict[str, object]:
+    """Each exported backend of `backends` on the export in `folder`, labelled by precision and name."""
+    from deco.backends import EXPORTED_BACKENDS
+    from deco.backends.runners import exported_policy
+
+    out = {}
+    for name in backends:
+        if name in EXPORTED_BACKENDS:
+            cls, options = exported_policy(name)
+            precision = options.get("precision", "fp32")
+            out[f"{precision} {name.removesuffix('-bf16')}"] = cls(folder, **options)
+    return out
 
 
 def main() -> None:
@@ -123,10 +141,12 @@ def main() -> None:
         nargs="+",
         choices=BACKENDS,
         default=default_backends(),
-        help="CPU backends to time (default: torch, and onnxruntime when installed)",
+        help="CPU backends to time (default: torch, and onnxruntime, openvino, openvino-bf16 when installed)",
     )
     args = ap.parse_args()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads (onnxruntime uses as many)")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads (the exported backends use as many)"
+    )
     for dev_name in args.devices:
         device = torch.device(dev_name)
         label = torch.cuda.get_device_name() if device.type == "cuda" else "cpu"
@@ -138,30 +158,36 @@ def main() -> None:
             )
             wake(policy)
             policy = policy.to(device).eval()
-            ort, tmp = None, None
-            if "onnxruntime" in args.backends and device.type == "cpu" and cfg.policy == "deco":
+            exported, tmp = {}, None
+            wanted = [b for b in args.backends if b != "torch"]
+            if wanted and device.type == "cpu" and cfg.policy == "deco":
                 tmp = tempfile.TemporaryDirectory(prefix="deco-onnx-")
-                ort, secs = export_onnx(policy, Path(tmp.name) / name)
-                print(f"{label:>10s} {name:14s} onnxruntime: exported and loaded in {secs:.1f} s")
+                secs = export_onnx(policy, Path(tmp.name) / name)
+                t0 = time.perf_counter()
+                exported = load_exported(Path(tmp.name) / name, wanted)
+                print(
+                    f"{label:>10s} {name:14s} exported to ONNX in {secs:.1f} s, loaded on "
+                    f"{', '.join(wanted)} in {time.perf_counter() - t0:.1f} s"
+                )
             for b in args.batches:
                 batch = batch_for(cfg, b)
                 modes = [False, True] if device.type == "cuda" else [False]
                 eager_ms, eager = time_chunks(policy, batch, args.repeats, device, False)
                 if "torch" in args.backends:
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} fp32 torch      : {eager_ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch':16s}: {eager_ms:8.1f} ms per chunk "
                         f"(median of {args.repeats})"
                     )
                 for ac in modes[1:]:  # bf16 autocast, against the same noise in eager fp32
                     ms, chunks = time_chunks(policy, batch, args.repeats, device, ac)
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} bf16 torch      : {ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {'bf16 torch':16s}: {ms:8.1f} ms per chunk "
                         f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}"
                     )
-                if ort is not None:
-                    ms, chunks = time_chunks(ort, batch, args.repeats, torch.device("cpu"), False)
+                for what, runner in exported.items():
+                    ms, chunks = time_chunks(runner, batch, args.repeats, torch.device("cpu"), False)
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} fp32 onnxruntime: {ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {what:16s}: {ms:8.1f} ms per chunk "
                         f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}, "
                         f"{eager_ms / ms:.2f}x eager"
                     )

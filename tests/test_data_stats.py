@@ -85,7 +85,9 @@ def test_policies_take_the_tactile_scale_from_their_model_config():
     from deco.policy import DecoPolicy
 
     assert get_preset("deco-p").model.tactile_scale == "max"  # the DECO-50 recipe
-    assert {get_preset(n).model.tactile_scale for n in ("sim-small-p", "sim-small-ds", "sim-small-dp-t")} == {"log"}
+    assert {get_preset(n).model.tactile_scale for n in ("sim-small-p", "sim-small-ds", "sim-small-dp-t")} == {
+        "log"
+    }
     cfg = ModelConfig(**{**get_preset("debug-ds").model.__dict__, "tactile_scale": "log"})
     stats = {**_taxel_stats(100.0), tactile_key("right"): {"max": 100.0, "min": 0.0}}
     policy = DecoPolicy(DECO(cfg), stats, tactile_sensors=("left", "right"))

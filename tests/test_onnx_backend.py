@@ -1,4 +1,5 @@
-"""The onnxruntime backend: `deco export --format onnx`, OnnxPolicy and PolicyRuntime(backend=...)."""
+"""The exported backends: `deco export --format onnx`, OnnxPolicy (ONNX Runtime), OpenVinoPolicy and
+PolicyRuntime(backend=...)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import torch
 
 from deco.backends import MissingBackendError
 from deco.backends.onnx_export import ENCODE_FILE, SPEC_FILE, VELOCITY_FILE
+from deco.backends.openvino_policy import OpenVinoPolicy
 from deco.backends.ort import OnnxPolicy, exported_folder, import_onnxruntime
 from deco.checkpoint import read_checkpoint_config, save_adapter, save_checkpoint
 from deco.cli import main
@@ -25,6 +27,8 @@ from deco.runtime import PolicyRuntime
 from helpers import varied_stats, wake
 
 TOLERANCE = 1e-4  # max abs action difference to eager fp32 PyTorch for the same noise
+# Each exported runtime, as a class and options: both fp32, so both held to TOLERANCE.
+RUNTIMES = {"onnxruntime": (OnnxPolicy, {}), "openvino": (OpenVinoPolicy, {"precision": "fp32"})}
 DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30}
 
 
@@ -103,11 +107,13 @@ def test_cli_export_writes_the_graphs_and_their_description(exports, checkpoints
     assert "tac" in json.dumps(json.loads((exports["debug-p"] / SPEC_FILE).read_text())["encode"]["outputs"])
 
 
+@pytest.mark.parametrize("runtime", sorted(RUNTIMES))
 @pytest.mark.parametrize("name", ["debug", "debug-p"])
-def test_onnxruntime_actions_match_torch_for_the_same_noise(name, exports, checkpoints):
+def test_exported_actions_match_torch_for_the_same_noise(name, runtime, exports, checkpoints):
     ckpt, adapter = checkpoints[name]
     torch_policy = DecoPolicy.from_checkpoint(ckpt, adapter=adapter)
-    ort_policy = OnnxPolicy(exports[name], threads=1)
+    cls, options = RUNTIMES[runtime]
+    ort_policy = cls(exports[name], threads=1, **options)
     assert ort_policy.cfg == torch_policy.cfg
     for b in (1, 3):  # the batch axis is dynamic: neither is the batch the graphs were traced with
         batch = _batch(torch_policy, b, seed=b)
@@ -175,6 +181,37 @@ def test_runtime_onnxruntime_backend_exports_once_and_matches_torch(checkpoints)
         exported_folder(folder, adapter=checkpoints["debug-p"][1])
 
 
+def test_openvino_backends_run_the_export_in_fp32_and_in_bf16(checkpoints):
+    ckpt, adapter = checkpoints["debug-p"]
+    torch_rt = PolicyRuntime.from_checkpoint(ckpt, adapter=adapter, seed=4)
+    obs = {
+        image_key("left"): np.random.default_rng(0).integers(0, 256, (48, 80, 3), dtype=np.uint8),
+        image_key("right"): np.random.default_rng(1).integers(0, 256, (48, 80, 3), dtype=np.uint8),
+        OBS_STATE: np.random.default_rng(2).standard_normal(28).astype(np.float32),
+        TASK_INDEX: 1,
+        **{tactile_key(s): np.random.default_rng(3).uniform(0, 4095, 1062) for s in ("left", "right")},
+    }
+    want = torch_rt.predict_action_chunk(obs)
+    moved = np.abs(want - torch_rt.net.normalizer.unnormalize_action(torch.zeros(1, 1)).numpy()).max()
+    for backend, precision in (("openvino", "fp32"), ("openvino-bf16", "bf16")):
+        rt = PolicyRuntime.from_checkpoint(ckpt, adapter=adapter, seed=4, backend=backend)
+        assert isinstance(rt.net, OpenVinoPolicy) and rt.net.precision == precision
+        assert rt.metadata == torch_rt.metadata
+        diff = np.abs(rt.predict_action_chunk(obs) - want).max()
+        # fp32 to rounding; bf16 (or f32 where the CPU has no bf16) close, far from a wrong network
+        assert diff < (TOLERANCE if precision == "fp32" else 0.1 * moved), (backend, diff, moved)
+    with pytest.raises(ValueError, match="unknown OpenVINO precision 'int8'"):
+        OpenVinoPolicy(exported_folder(ckpt), precision="int8")
+
+
+def test_without_openvino_its_backend_says_how_to_install(checkpoints, monkeypatch):
+    ckpt, _ = checkpoints["debug"]
+    monkeypatch.setitem(sys.modules, "openvino", None)
+    for backend in ("openvino", "openvino-bf16"):
+        with pytest.raises(MissingBackendError, match=r"pip install openvino .*deco-policy\[openvino\]"):
+            PolicyRuntime.from_checkpoint(ckpt, backend=backend)
+
+
 def test_an_unknown_backend_is_a_clear_error(checkpoints, exports, capsys):
     ckpt, _ = checkpoints["debug"]
     with pytest.raises(
@@ -223,14 +260,15 @@ def test_the_export_never_replaces_a_folder_that_is_not_an_export(checkpoints, c
     assert sorted(p.name for p in ckpt.iterdir()) == before
 
 
-def test_eval_runs_a_checkpoint_on_onnxruntime(checkpoints, tmp_path):
+@pytest.mark.parametrize("backend", ["onnxruntime", "openvino"])
+def test_eval_runs_a_checkpoint_on_an_exported_backend(backend, checkpoints, tmp_path):
     import deco.sim  # noqa: F401  (MuJoCo, as `deco eval` needs it)
 
     ckpt, _ = checkpoints["debug"]
     args = ["eval", "--checkpoint", str(ckpt), "--task", "lid_press", "--episodes", "1", "--max-steps", "3"]
-    assert main([*args, "--n-videos", "0", "--out", str(tmp_path), "--backend", "onnxruntime"]) == 0
+    assert main([*args, "--n-videos", "0", "--out", str(tmp_path), "--backend", backend]) == 0
     info = json.loads((tmp_path / "eval_info.json").read_text())
-    assert info["backend"] == "onnxruntime"
+    assert info["backend"] == backend
     (episode,) = info["episodes"]
     assert episode["error"] is None and episode["steps"] == 3  # the exported policy ran every step
 

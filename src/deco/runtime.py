@@ -197,24 +197,25 @@ class PolicyRuntime:
     ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
-        n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50. backend
-        "onnxruntime" runs a DECO checkpoint exported to ONNX (exported into a cache at the first load), or
-        an exported folder (`deco export`), on the CPU; see deco.backends."""
-        from deco.backends import check_backend
+        n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50. backends
+        "onnxruntime", "openvino" and "openvino-bf16" run a DECO checkpoint exported to ONNX (exported into a
+        cache at the first load), or an exported folder (`deco export`), on the CPU; see deco.backends."""
+        from deco.backends import EXPORTED_BACKENDS, check_backend
+        from deco.backends.runners import exported_policy
         from deco.checkpoint import read_json
 
-        if check_backend(backend) == "onnxruntime":
+        if check_backend(backend) in EXPORTED_BACKENDS:
             if torch.device(device).type != "cpu":
-                raise ValueError(f"the onnxruntime backend runs on the CPU, got device {str(device)!r}")
-            from deco.backends.ort import OnnxPolicy
-
-            net = OnnxPolicy.from_checkpoint(path, adapter=adapter)
+                raise ValueError(f"the {backend} backend runs on the CPU, got device {str(device)!r}")
+            runner, options = exported_policy(backend)
+            net = runner.from_checkpoint(path, adapter=adapter, **options)
         else:
             from deco.backends.onnx_export import SPEC_FILE
 
             if (Path(path) / SPEC_FILE).is_file():
                 raise ValueError(
-                    f"{path} is an ONNX export (`deco export`): run it with backend 'onnxruntime'"
+                    f"{path} is an ONNX export (`deco export`): run it with backend 'onnxruntime' or "
+                    "'openvino'"
                 )
             net = load_policy(path, adapter=adapter, device=device)  # DECO, DP or ACT
         adapter_sha = (

@@ -3,6 +3,9 @@
 torch         DecoPolicy itself (deco.policy)
 onnxruntime   the network exported to ONNX (deco.backends.onnx_export), run by ONNX Runtime with the
               Euler loop in numpy (deco.backends.ort); needs `pip install onnxruntime`
+openvino      the same export compiled by OpenVINO, fp32 (deco.backends.openvino_policy); needs
+              `pip install openvino`
+openvino-bf16 the same in bf16 (AMX / AVX-512 BF16 CPUs): faster, not fp32-equal
 """
 
 from __future__ import annotations
@@ -10,21 +13,23 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-BACKENDS = ("torch", "onnxruntime")
+BACKENDS = ("torch", "onnxruntime", "openvino", "openvino-bf16")
+EXPORTED_BACKENDS = BACKENDS[1:]  # those that run an ONNX export on the CPU
 
 
 class MissingBackendError(RuntimeError):
     """A backend (or an export format) was asked for whose package is not installed."""
 
 
-def require(module: str, what: str) -> ModuleType:
-    """Import `module` for `what`, or MissingBackendError saying how to install it."""
+def require(module: str, what: str, extra: str = "onnx") -> ModuleType:
+    """Import `module` for `what`, or MissingBackendError saying how to install it (the package alone, or
+    deco-policy's `extra`)."""
     try:
         return importlib.import_module(module)
     except ImportError as err:
         raise MissingBackendError(
             f"{what} needs the {module} package, which is not installed ({err}): pip install {module} "
-            "(or pip install 'deco-policy[onnx]' for both onnx and onnxruntime)"
+            f"(or pip install 'deco-policy[{extra}]')"
         ) from None
 
 

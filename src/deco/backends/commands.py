@@ -39,5 +39,5 @@ def _export(args: argparse.Namespace) -> int:
         print(f"deco export: error: {err}", file=sys.stderr)
         return 2
     files = sorted(f.name for f in out.iterdir())
-    print(f"wrote {out}: {', '.join(files)} (run it with --backend onnxruntime; see {SPEC_FILE})")
+    print(f"wrote {out}: {', '.join(files)} (run it with --backend onnxruntime or openvino; see {SPEC_FILE})")
     return 0

@@ -1,4 +1,5 @@
 """The onnxruntime backend: an exported DECO policy (deco.backends.onnx_export) run by ONNX Runtime.
+(deco.backends.openvino runs the same export, and this module's Euler loop, on OpenVINO.)
 
 `OnnxPolicy` offers what PolicyRuntime reads of a DecoPolicy (cfg, normalizer, cameras, tactile_sensors,
 num_steps, checkpoint_config, predict_action_chunk(batch, noise=...)), so `deco serve` and `deco eval` run
@@ -90,7 +91,6 @@ class OnnxPolicy:
     def __init__(self, folder: str | Path, *, threads: int | None = None) -> None:
         from deco.checkpoint import CheckpointError
 
-        ort = import_onnxruntime()
         self.folder = Path(folder)
         spec = read_spec(self.folder)
         self.spec = spec
@@ -118,15 +118,26 @@ class OnnxPolicy:
         self.times = [float(t) for t in spec["schedule"]]  # float32 values, as DecoPolicy.schedule()
         self.encode_inputs: list[dict[str, Any]] = spec["encode"]["inputs"]
         self.velocity_inputs = [s["name"] for s in spec["velocity"]["inputs"]]
-        options = ort.SessionOptions()
         # torch's thread count (OMP_NUM_THREADS, torch.set_num_threads) unless told otherwise
-        options.intra_op_num_threads = threads or torch.get_num_threads()
+        self.open_graphs(threads or torch.get_num_threads())
+
+    def open_graphs(self, threads: int) -> None:
+        """Load encode.onnx and velocity.onnx into the runtime (a subclass may use another one)."""
+        ort = import_onnxruntime()
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         providers = ["CPUExecutionProvider"]
         self._velocity = ort.InferenceSession(str(self.folder / VELOCITY_FILE), options, providers=providers)
         # encode runs once per chunk: its threads sleep after it instead of spinning against velocity's
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self._encode = ort.InferenceSession(str(self.folder / ENCODE_FILE), options, providers=providers)
+
+    def run_encode(self, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
+        return self._encode.run(None, feeds)
+
+    def run_velocity(self, feeds: dict[str, np.ndarray]) -> np.ndarray:
+        return self._velocity.run(None, feeds)[0]
 
     @classmethod
     def from_checkpoint(
@@ -136,9 +147,11 @@ class OnnxPolicy:
         adapter: str | Path | None = None,
         cache_dir: str | Path | None = None,
         threads: int | None = None,
+        **options: Any,
     ) -> OnnxPolicy:
-        """An exported folder as it is, or a checkpoint (plus adapter) exported into the cache first."""
-        return cls(exported_folder(path, adapter=adapter, cache_dir=cache_dir), threads=threads)
+        """An exported folder as it is, or a checkpoint (plus adapter) exported into the cache first;
+        `options` go to the class (OpenVinoPolicy's precision)."""
+        return cls(exported_folder(path, adapter=adapter, cache_dir=cache_dir), threads=threads, **options)
 
     # ---- inference ----------------------------------------------------------------------------------
     def feeds(self, batch: Mapping[str, Any]) -> dict[str, np.ndarray]:
@@ -160,7 +173,7 @@ class OnnxPolicy:
 
     def encode(self, batch: Mapping[str, Any]) -> list[np.ndarray]:
         """img, cond and the cross-attention keys/values of a batch (velocity.onnx's first inputs)."""
-        return self._encode.run(None, self.feeds(batch))
+        return self.run_encode(self.feeds(batch))
 
     def sample_chunk(
         self,
@@ -177,7 +190,7 @@ class OnnxPolicy:
         x = noise.detach().cpu().float().numpy()
         for t_cur, t_next in zip(self.times[:-1], self.times[1:]):
             t = np.full((b,), t_cur, dtype=np.float32)
-            (v,) = self._velocity.run(None, dict(zip(self.velocity_inputs, (*ctx, x, t))))
+            v = self.run_velocity(dict(zip(self.velocity_inputs, (*ctx, x, t))))
             x = x + np.float32(t_next - t_cur) * v  # float32, as torch scales a float32 tensor
         return torch.from_numpy(x)
 
@@ -229,7 +242,7 @@ def exported_folder(
                 "or export the checkpoint with --adapter"
             )
         return path
-    import_onnxruntime()  # before a long export that could not be run
+    require("onnx", "the ONNX export")  # before a long export that could not be written
     adapter = Path(adapter) if adapter is not None else None
     folder = Path(cache_dir or default_cache_dir()) / _export_key(path, adapter)[:32]
     folder.parent.mkdir(parents=True, exist_ok=True)

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from deco.backends import BACKENDS
+from deco.backends import BACKENDS, EXPORTED_BACKENDS
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -28,8 +28,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--backend",
         default="torch",
         choices=BACKENDS,
-        help="inference backend: torch, or onnxruntime (a DECO checkpoint is exported to ONNX once, before "
-        "the episodes; or pass a `deco export` folder as --checkpoint); default torch",
+        help="inference backend: torch, or onnxruntime, openvino (fp32) or openvino-bf16 (a DECO checkpoint "
+        "is exported to ONNX once, before the episodes; or pass a `deco export` folder as --checkpoint); "
+        "default torch",
     )
     p.set_defaults(func=_eval)
 
@@ -89,11 +90,13 @@ def _eval(args: argparse.Namespace) -> int:
         print(f"deco eval: warning: {warning}", file=sys.stderr)
     threads = max(1, (os.cpu_count() or 1) // max(1, args.workers))
     checkpoint, adapter = args.checkpoint, args.adapter
-    if args.backend == "onnxruntime":  # export once here, not in every worker
+    if args.backend in EXPORTED_BACKENDS:  # export once here, not in every worker
         from deco.backends import MissingBackendError
         from deco.backends.ort import exported_folder
+        from deco.backends.runners import exported_policy
 
         try:
+            exported_policy(args.backend)  # its package is there, before a long export
             checkpoint, adapter = str(exported_folder(checkpoint, adapter=adapter)), None
         except MissingBackendError as err:
             raise SystemExit(f"deco eval: {err}") from None

@@ -34,8 +34,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--backend",
         default="torch",
         choices=BACKENDS,
-        help="inference backend: torch, or onnxruntime (CPU; a DECO checkpoint is exported to ONNX at the "
-        "first load, or pass a `deco export` folder as the checkpoint); default torch",
+        help="inference backend: torch, or onnxruntime, openvino (fp32) or openvino-bf16 (CPU; a DECO "
+        "checkpoint is exported to ONNX at the first load, or pass a `deco export` folder as the "
+        "checkpoint); default torch",
     )
     p.add_argument(
         "--max-message-mb",
