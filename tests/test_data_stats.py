@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -75,8 +76,40 @@ def test_tactile_scales_by_max_or_by_log_and_stays_in_unit_range():
     torch.testing.assert_close(got, want.float())
     # light contact (a plug on its seat spring) reads far from zero, a saturated grasp still reads 1
     assert got[1] > 0.4 and linear.scale_tactile("left", raw)[1] < 0.02
+    zero = Normalizer(_taxel_stats(4095.0), 28, 28, tactile_sensors=("left",), tactile_scale="zero")
+    assert not zero.scale_tactile("left", raw).any()
     with pytest.raises(ValueError, match="tactile scale"):
         Normalizer(_taxel_stats(4095.0), 28, 28, tactile_sensors=("left",), tactile_scale="sqrt")
+
+
+def test_the_touch_blind_control_acts_the_same_whatever_the_pads_read():
+    from deco.config import get_preset
+    from deco.constants import TASK_INDEX, image_key
+    from deco.model import DECO
+    from deco.policy import DecoPolicy
+    from helpers import wake
+
+    torch = pytest.importorskip("torch")
+    stats = {**_taxel_stats(4095.0), tactile_key("right"): {"max": 4095.0, "min": 0.0}}
+    cfgs = {n: get_preset(n).model for n in ("debug-p", "debug-p-blind")}
+    assert cfgs["debug-p-blind"] == dataclasses.replace(cfgs["debug-p"], tactile_scale="zero")
+    g = torch.Generator().manual_seed(0)
+    batch = {
+        image_key(c): torch.randint(0, 256, (1, 3, 64, 64), generator=g, dtype=torch.uint8)
+        for c in ("left", "right")
+    }
+    batch[OBS_STATE], batch[TASK_INDEX] = torch.randn(1, 28, generator=g), torch.zeros(1, dtype=torch.long)
+    pressed = {tactile_key(s): torch.full((1, 1062), 3000.0) for s in ("left", "right")}
+    untouched = {tactile_key(s): torch.zeros(1, 1062) for s in ("left", "right")}
+    noise = torch.randn(1, 8, 28, generator=g)
+    moved = {}
+    for name, cfg in cfgs.items():
+        torch.manual_seed(1)
+        policy = DecoPolicy(wake(DECO(cfg), 1), stats, tactile_sensors=("left", "right")).eval()
+        with torch.inference_mode():
+            a, b = (policy.predict_action_chunk({**batch, **t}, noise=noise) for t in (pressed, untouched))
+        moved[name] = float((a - b).abs().max())
+    assert moved["debug-p"] > 1e-3 and moved["debug-p-blind"] == 0.0
 
 
 def test_policies_take_the_tactile_scale_from_their_model_config():

@@ -20,7 +20,7 @@ from deco.baselines.config import CONFIG_CLASSES, ACTConfig, BaselineConfig, DPC
 Backbone = Literal["resnet18", "resnet34"]
 TactileKind = Literal["none", "taxels", "images", "coupled"]
 Pathway = Literal["decoupled", "permuted"]
-TactileScale = Literal["max", "log"]
+TactileScale = Literal["max", "log", "zero"]  # deco.constants.TACTILE_SCALES
 Stage = Literal["vision", "plugin", "scratch"]
 
 
@@ -45,7 +45,9 @@ class ModelConfig:
     tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
     tactile_sensors: int = 2  # taxel arrays / tactile cameras (one per hand)
     tactile_hidden: int = 512  # hidden width of the all-taxel MLP
-    tactile_scale: TactileScale = "max"  # taxels into [0, 1]: x / max (DECO-50) or log1p(x) / log1p(max)
+    tactile_scale: TactileScale = (
+        "max"  # taxels into [0, 1]: max | log | zero (deco.constants.TACTILE_SCALES)
+    )
     tactile_region_embedding: bool = False  # learned embedding per tactile token (off in the paper)
     tactile_image_size: tuple[int, int] = (180, 240)  # (h, w) of tactile images
     tactile_backbone: Backbone = "resnet18"  # trunk for tactile images
@@ -79,8 +81,10 @@ class ModelConfig:
                 )
         if len(self.image_size) != 2 or min(self.image_size) < 32:
             raise ValueError(f"image_size must be (H, W) with both >= 32, got {self.image_size}")
-        if self.tactile_scale not in ("max", "log"):
-            raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose 'max' or 'log'")
+        from deco.constants import TACTILE_SCALES
+
+        if self.tactile_scale not in TACTILE_SCALES:
+            raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose one of {TACTILE_SCALES}")
 
     @property
     def head_dim(self) -> int:
@@ -221,6 +225,13 @@ PRESETS: dict[str, Preset] = {
             base="deco",
         ),
         Preset(
+            "deco-p-blind",
+            _d50(**_PLUGIN, tactile_scale="zero"),
+            _PLUGIN_TRAIN,
+            "control of deco-p: the same adapter, trained and run with every taxel read as zero",
+            base="deco",
+        ),
+        Preset(
             "deco-ds-permuted",
             _d50(tactile="taxels", pathway="permuted"),
             _SCRATCH_TRAIN,
@@ -286,6 +297,13 @@ PRESETS: dict[str, Preset] = {
             base="sim-small",
         ),
         Preset(
+            "sim-small-p-blind",
+            ModelConfig(**_SMALL, **_PLUGIN, tactile_scale="zero"),
+            TrainConfig(stage="plugin", **_SMALL_TRAIN),
+            "control of sim-small-p: the same adapter, trained and run with every taxel read as zero",
+            base="sim-small",
+        ),
+        Preset(
             "sim-small-ds",
             ModelConfig(**_SMALL, **_TAXELS, **_SIM_TOUCH),
             TrainConfig(stage="scratch", **_SMALL_TRAIN),
@@ -308,6 +326,13 @@ PRESETS: dict[str, Preset] = {
             ModelConfig(**_DEBUG, **_PLUGIN),
             TrainConfig(stage="plugin", **_DEBUG_TRAIN),
             "tiny DECO.p on debug, for tests",
+            base="debug",
+        ),
+        Preset(
+            "debug-p-blind",
+            ModelConfig(**_DEBUG, **_PLUGIN, tactile_scale="zero"),
+            TrainConfig(stage="plugin", **_DEBUG_TRAIN),
+            "tiny touch-blind control of debug-p, for tests",
             base="debug",
         ),
         Preset(

@@ -131,6 +131,13 @@ def _inspire_pads() -> tuple[TactilePad, ...]:
 
 # Inspire RH56DFTP: 17 pads, 1062 taxels per hand, raw values 0-4095 (paper, pad table).
 INSPIRE_HAND = PadLayout(name="inspire", pads=_inspire_pads(), max_raw=4095)
+
+# How a policy's normaliser scales raw taxel readings into [0, 1] (deco.data.normalize.Normalizer):
+# "max"  x / max, the DECO-50 recipe;
+# "log"  log1p(x) / log1p(max): light contact stays far from zero when firm grasps saturate the sensor;
+# "zero" every reading 0, in training and at inference: the touch-blind control of a tactile policy (the
+#        same network, parameters and steps, nothing felt), to measure what touch itself buys.
+TACTILE_SCALES = ("max", "log", "zero")
 assert INSPIRE_HAND.num_taxels == 1062 and INSPIRE_HAND.num_pads == 17
 
 PAD_LAYOUTS: dict[str, PadLayout] = {INSPIRE_HAND.name: INSPIRE_HAND}

@@ -84,12 +84,14 @@ class DPConfig(_Common):
     tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
     tactile_sensors: int = 2  # taxel arrays (one per hand)
     tactile_hidden: int = 512  # hidden width of the taxel encoder's all-taxel MLP
-    tactile_scale: Literal["max", "log"] = "max"  # as DECO's ModelConfig.tactile_scale
+    tactile_scale: Literal["max", "log", "zero"] = "max"  # as DECO's ModelConfig.tactile_scale
 
     def __post_init__(self) -> None:
         _check_common(self)
-        if self.tactile_scale not in ("max", "log"):
-            raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose 'max' or 'log'")
+        from deco.constants import TACTILE_SCALES
+
+        if self.tactile_scale not in TACTILE_SCALES:
+            raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose one of {TACTILE_SCALES}")
         if not self.down_dims or min(self.down_dims) < 1:
             raise ValueError(f"down_dims must be positive widths, got {self.down_dims}")
         if any(d % self.n_groups for d in self.down_dims):

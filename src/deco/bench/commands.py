@@ -9,6 +9,7 @@ FAMILIES: dict[str, dict[str, str]] = {
     "sim-small": {
         "DECO": "sim-small",
         "DECO.p": "sim-small-p",
+        "DECO.p-blind": "sim-small-p-blind",
         "DECO.ds": "sim-small-ds",
         "DECO.cs": "sim-small-cs",
         "DP": "sim-small-dp",
@@ -18,6 +19,7 @@ FAMILIES: dict[str, dict[str, str]] = {
     "paper": {
         "DECO": "deco",
         "DECO.p": "deco-p",
+        "DECO.p-blind": "deco-p-blind",
         "DECO.ds": "deco-ds",
         "DECO.cs": "deco-cs",
         "DP": "dp",
@@ -27,6 +29,7 @@ FAMILIES: dict[str, dict[str, str]] = {
     "debug": {
         "DECO": "debug",
         "DECO.p": "debug-p",
+        "DECO.p-blind": "debug-p-blind",
         "DECO.ds": "debug-ds",
         "DECO.cs": "debug-cs",
         "DP": "debug-dp",
@@ -41,8 +44,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     verbs = bench.add_subparsers(dest="bench_verb", metavar="BENCH_VERB", required=True)
     p = verbs.add_parser(
         "learning",
-        help="record demos of every DECO-Sim task, train DECO, DECO.p, DECO.ds, DECO.cs, DP, DP.t and ACT, "
-        "evaluate each on each task; resumable",
+        help="record demos of every DECO-Sim task, train DECO, DECO.p (and its touch-blind control), DECO.ds, "
+        "DECO.cs, DP, DP.t and ACT, evaluate each on each task; resumable",
     )
     p.add_argument("--out", default="outputs/bench_learning", help="output folder (results.md inside)")
     p.add_argument(

@@ -2,8 +2,8 @@
 
 For every task it records expert demonstrations into one multi-task dataset (the task index is each
 policy's task condition, as the paper trains per scenario), trains each policy of the recipe on it
-(DECO vision; DECO.p on that frozen base; DECO.ds and DECO.cs from scratch; the DP, DP.t and ACT
-baselines), evaluates every policy on every task on unseen seeds and writes `results.json`,
+(DECO vision; DECO.p on that frozen base, and its touch-blind control DECO.p-blind; DECO.ds and DECO.cs
+from scratch; the DP, DP.t and ACT baselines), evaluates every policy on every task on unseen seeds and writes `results.json`,
 `results.md` (success, Wilson 95% interval, per-stage counts, trainable parameters, CPU time) and
 `results.png`.
 
@@ -51,6 +51,8 @@ class Recipe:
         default_factory=lambda: (
             PolicySpec("DECO", "sim-small", 2000),
             PolicySpec("DECO.p", "sim-small-p", 2000, base="DECO"),
+            # the touch-blind control: DECO.p's adapter, parameters and steps with the pads read as zero
+            PolicySpec("DECO.p-blind", "sim-small-p-blind", 2000, base="DECO"),
             PolicySpec("DECO.ds", "sim-small-ds", 2000),
             PolicySpec("DECO.cs", "sim-small-cs", 2000),
             PolicySpec("DP", "sim-small-dp", 2000),
@@ -75,6 +77,7 @@ class Recipe:
 CUDA_POLICIES = (
     PolicySpec("DECO", "deco", 20000),
     PolicySpec("DECO.p", "deco-p", 10000, base="DECO"),
+    PolicySpec("DECO.p-blind", "deco-p-blind", 10000, base="DECO"),
     PolicySpec("DECO.ds", "deco-ds", 20000),
     PolicySpec("DECO.cs", "deco-cs", 20000),
     PolicySpec("DP", "dp", 20000),

@@ -19,10 +19,10 @@ from typing import Any, Literal
 
 import torch
 
-from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE
+from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE, TACTILE_SCALES
 
 NormMode = Literal["mean_std", "min_max"]
-TactileScale = Literal["max", "log"]
+TactileScale = Literal["max", "log", "zero"]  # TACTILE_SCALES
 _EPS = 1e-8
 
 
@@ -49,7 +49,7 @@ class Normalizer(torch.nn.Module):
     min_max:  2 (x - min) / (max - min) - 1, into [-1, 1].
     Tactile:  x / max per sensor, clamped to [0, 1] (the DECO-50 recipe); or, with tactile_scale="log",
               log1p(x) / log1p(max), which keeps light contact far from zero when firm grasps saturate
-              the sensor (raw readings are counts >= 0).
+              the sensor (raw readings are counts >= 0); "zero" reads nothing (the touch-blind control).
     """
 
     def __init__(
@@ -64,8 +64,8 @@ class Normalizer(torch.nn.Module):
         super().__init__()
         if mode not in ("mean_std", "min_max"):
             raise ValueError(f"unknown normalisation mode {mode!r}; choose 'mean_std' or 'min_max'")
-        if tactile_scale not in ("max", "log"):
-            raise ValueError(f"unknown tactile scale {tactile_scale!r}; choose 'max' or 'log'")
+        if tactile_scale not in TACTILE_SCALES:
+            raise ValueError(f"unknown tactile scale {tactile_scale!r}; choose one of {TACTILE_SCALES}")
         self.mode = mode
         self.tactile_scale = tactile_scale
         self.tactile_sensors = tuple(tactile_sensors)
@@ -108,6 +108,8 @@ class Normalizer(torch.nn.Module):
     def scale_tactile(self, sensor: str, x: torch.Tensor) -> torch.Tensor:
         i = self.tactile_sensors.index(sensor)
         m = self.tactile_max[i]
+        if self.tactile_scale == "zero":
+            return torch.zeros_like(x)
         if self.tactile_scale == "log":
             return (torch.log1p(x.clamp_min(0.0)) / torch.log1p(m)).clamp(0.0, 1.0)
         return (x / m).clamp(0.0, 1.0)
