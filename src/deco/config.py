@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from deco.baselines.config import CONFIG_CLASSES, ACTConfig, BaselineConfig, DPConfig
+from deco.constants import TACTILE_SCALES, TactileScale
 
 Backbone = Literal["resnet18", "resnet34"]
 TactileKind = Literal["none", "taxels", "images", "coupled"]
 Pathway = Literal["decoupled", "permuted"]
-TactileScale = Literal["max", "log", "zero"]  # deco.constants.TACTILE_SCALES
 Stage = Literal["vision", "plugin", "scratch"]
 
 
@@ -45,9 +45,7 @@ class ModelConfig:
     tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
     tactile_sensors: int = 2  # taxel arrays / tactile cameras (one per hand)
     tactile_hidden: int = 512  # hidden width of the all-taxel MLP
-    tactile_scale: TactileScale = (
-        "max"  # taxels into [0, 1]: max | log | zero (deco.constants.TACTILE_SCALES)
-    )
+    tactile_scale: TactileScale = "max"  # taxels into [0, 1]: max | log | zero (deco.constants)
     tactile_region_embedding: bool = False  # learned embedding per tactile token (off in the paper)
     tactile_image_size: tuple[int, int] = (180, 240)  # (h, w) of tactile images
     tactile_backbone: Backbone = "resnet18"  # trunk for tactile images
@@ -81,8 +79,6 @@ class ModelConfig:
                 )
         if len(self.image_size) != 2 or min(self.image_size) < 32:
             raise ValueError(f"image_size must be (H, W) with both >= 32, got {self.image_size}")
-        from deco.constants import TACTILE_SCALES
-
         if self.tactile_scale not in TACTILE_SCALES:
             raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose one of {TACTILE_SCALES}")
 
@@ -200,7 +196,7 @@ _SCRATCH_TRAIN = TrainConfig(stage="scratch", lr_min=5e-6)
 # (0.61 against 0.88 s per step of 16 on 2 cores), so the benchmark's budget buys 3x the steps.
 _SMALL = dict(image_size=(72, 96), backbone="resnet18", dim=256, heads=4, depth=4, num_tasks=4)
 # DECO-Sim's pads saturate (4095) in power grasps, while a plug seating on its spring reads 40-240
-# counts: x / max would leave that signal in the bottom 1-6% of the input. The log keeps it in 45-65%.
+# counts: x / max would leave that signal in the bottom 1-6% of the input. The log keeps it in 45-66%.
 _SIM_TOUCH = dict(tactile_scale="log")
 _SMALL_TRAIN = dict(
     lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500, resize="resize"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Literal, get_args
 
 # ---- batch keys (LeRobot-style names) -------------------------------------------------------------
 OBS_IMAGES = "observation.images"  # prefix: observation.images.<camera>, uint8 [3, H, W]
@@ -137,7 +138,8 @@ INSPIRE_HAND = PadLayout(name="inspire", pads=_inspire_pads(), max_raw=4095)
 # "log"  log1p(x) / log1p(max): light contact stays far from zero when firm grasps saturate the sensor;
 # "zero" every reading 0, in training and at inference: the touch-blind control of a tactile policy (the
 #        same network, parameters and steps, nothing felt), to measure what touch itself buys.
-TACTILE_SCALES = ("max", "log", "zero")
+TactileScale = Literal["max", "log", "zero"]
+TACTILE_SCALES: tuple[str, ...] = get_args(TactileScale)
 assert INSPIRE_HAND.num_taxels == 1062 and INSPIRE_HAND.num_pads == 17
 
 PAD_LAYOUTS: dict[str, PadLayout] = {INSPIRE_HAND.name: INSPIRE_HAND}

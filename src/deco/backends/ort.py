@@ -1,5 +1,5 @@
 """The onnxruntime backend: an exported DECO policy (deco.backends.onnx_export) run by ONNX Runtime.
-(deco.backends.openvino runs the same export, and this module's Euler loop, on OpenVINO.)
+(deco.backends.openvino_policy runs the same export, and this module's Euler loop, on OpenVINO.)
 
 `OnnxPolicy` offers what PolicyRuntime reads of a DecoPolicy (cfg, normalizer, cameras, tactile_sensors,
 num_steps, checkpoint_config, predict_action_chunk(batch, noise=...)), so `deco serve` and `deco eval` run

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from deco.constants import TACTILE_SCALES, TactileScale
+
 Backbone = Literal["resnet18", "resnet34"]
 Objective = Literal["ddpm", "flow"]
 TrunkNorm = Literal["frozen", "batch", "group"]
@@ -84,12 +86,10 @@ class DPConfig(_Common):
     tactile_layout: str = "inspire"  # pad layout name in deco.constants.PAD_LAYOUTS
     tactile_sensors: int = 2  # taxel arrays (one per hand)
     tactile_hidden: int = 512  # hidden width of the taxel encoder's all-taxel MLP
-    tactile_scale: Literal["max", "log", "zero"] = "max"  # as DECO's ModelConfig.tactile_scale
+    tactile_scale: TactileScale = "max"  # as DECO's ModelConfig.tactile_scale
 
     def __post_init__(self) -> None:
         _check_common(self)
-        from deco.constants import TACTILE_SCALES
-
         if self.tactile_scale not in TACTILE_SCALES:
             raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose one of {TACTILE_SCALES}")
         if not self.down_dims or min(self.down_dims) < 1:

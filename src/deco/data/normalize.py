@@ -19,10 +19,9 @@ from typing import Any, Literal
 
 import torch
 
-from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE, TACTILE_SCALES
+from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE, TACTILE_SCALES, TactileScale
 
 NormMode = Literal["mean_std", "min_max"]
-TactileScale = Literal["max", "log", "zero"]  # TACTILE_SCALES
 _EPS = 1e-8
 
 
