@@ -9,8 +9,8 @@ the adapters' up-projections, the tactile values) is randomised too, so that eve
 part of the network and the max action difference between backends measures all of it. fp32 on the CPU;
 on CUDA fp32 and bf16 autocast. Backends (CPU, DECO presets): eager torch, and on the policy exported with
 `deco.backends.onnx_export` (the export's time printed once per preset) onnxruntime, openvino (fp32) and
-openvino-bf16; each backend line gives the max |action - eager fp32 action| over the timed chunks for the
-same noise, and its speed-up.
+openvino-bf16 (in a second process: OpenVINO runs one precision per process); each backend line gives the
+max |action - eager fp32 action| over the timed chunks for the same noise, and its speed-up.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -144,6 +146,10 @@ def main() -> None:
         help="CPU backends to time (default: torch, and onnxruntime, openvino, openvino-bf16 when installed)",
     )
     args = ap.parse_args()
+    # OpenVINO runs one precision per process (deco.backends.openvino_policy): asked for both, this process
+    # times fp32 and a second run of this script, on the same presets, batches and noise, times bf16.
+    split = "openvino" in args.backends and "openvino-bf16" in args.backends
+    backends = [b for b in args.backends if not (split and b == "openvino-bf16")]
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads (the exported backends use as many)"
     )
@@ -159,7 +165,7 @@ def main() -> None:
             wake(policy)
             policy = policy.to(device).eval()
             exported, tmp = {}, None
-            wanted = [b for b in args.backends if b != "torch"]
+            wanted = [b for b in backends if b != "torch"]
             if wanted and device.type == "cpu" and cfg.policy == "deco":
                 tmp = tempfile.TemporaryDirectory(prefix="deco-onnx-")
                 secs = export_onnx(policy, Path(tmp.name) / name)
@@ -173,7 +179,7 @@ def main() -> None:
                 batch = batch_for(cfg, b)
                 modes = [False, True] if device.type == "cuda" else [False]
                 eager_ms, eager = time_chunks(policy, batch, args.repeats, device, False)
-                if "torch" in args.backends:
+                if "torch" in backends:
                     print(
                         f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch':16s}: {eager_ms:8.1f} ms per chunk "
                         f"(median of {args.repeats})"
@@ -193,6 +199,19 @@ def main() -> None:
                     )
             if tmp is not None:
                 tmp.cleanup()
+    if split and "cpu" in args.devices:
+        sys.stdout.flush()
+        again = [
+            "--presets",
+            *args.presets,
+            "--batches",
+            *map(str, args.batches),
+            "--repeats",
+            str(args.repeats),
+        ]
+        subprocess.run(
+            [sys.executable, __file__, *again, "--devices", "cpu", "--backends", "openvino-bf16"], check=True
+        )
 
 
 if __name__ == "__main__":

@@ -181,7 +181,28 @@ def test_runtime_onnxruntime_backend_exports_once_and_matches_torch(checkpoints)
         exported_folder(folder, adapter=checkpoints["debug-p"][1])
 
 
+# The bf16 half of the test below, in a process of its own: OpenVINO runs one precision per process
+# (deco.backends.openvino_policy), and this one already runs fp32. argv: checkpoint, adapter; stdin: the
+# observation as JSON.
+BF16_CHILD = """
+import json, sys
+import numpy as np, torch
+from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
+from deco.backends.openvino_policy import OpenVinoPolicy
+from deco.runtime import PolicyRuntime
+obs = json.loads(sys.stdin.read())
+obs = {k: (np.asarray(v, dtype=np.uint8) if k.startswith("observation.images") else np.asarray(v))
+       if isinstance(v, list) else v for k, v in obs.items()}
+want = PolicyRuntime.from_checkpoint(sys.argv[1], adapter=sys.argv[2], seed=4).predict_action_chunk(obs)
+rt = PolicyRuntime.from_checkpoint(sys.argv[1], adapter=sys.argv[2], seed=4, backend="openvino-bf16")
+assert isinstance(rt.net, OpenVinoPolicy) and rt.net.precision == "bf16"
+print(json.dumps({"diff": float(np.abs(rt.predict_action_chunk(obs) - want).max())}))
+"""
+
+
 def test_openvino_backends_run_the_export_in_fp32_and_in_bf16(checkpoints):
+    import subprocess
+
     ckpt, adapter = checkpoints["debug-p"]
     torch_rt = PolicyRuntime.from_checkpoint(ckpt, adapter=adapter, seed=4)
     obs = {
@@ -193,13 +214,27 @@ def test_openvino_backends_run_the_export_in_fp32_and_in_bf16(checkpoints):
     }
     want = torch_rt.predict_action_chunk(obs)
     moved = np.abs(want - torch_rt.net.normalizer.unnormalize_action(torch.zeros(1, 1)).numpy()).max()
-    for backend, precision in (("openvino", "fp32"), ("openvino-bf16", "bf16")):
-        rt = PolicyRuntime.from_checkpoint(ckpt, adapter=adapter, seed=4, backend=backend)
-        assert isinstance(rt.net, OpenVinoPolicy) and rt.net.precision == precision
-        assert rt.metadata == torch_rt.metadata
-        diff = np.abs(rt.predict_action_chunk(obs) - want).max()
-        # fp32 to rounding; bf16 (or f32 where the CPU has no bf16) close, far from a wrong network
-        assert diff < (TOLERANCE if precision == "fp32" else 0.1 * moved), (backend, diff, moved)
+    rt = PolicyRuntime.from_checkpoint(ckpt, adapter=adapter, seed=4, backend="openvino")
+    assert isinstance(rt.net, OpenVinoPolicy) and rt.net.precision == "fp32"
+    assert rt.metadata == torch_rt.metadata
+    assert np.abs(rt.predict_action_chunk(obs) - want).max() < TOLERANCE
+    # This process runs OpenVINO in fp32 now: bf16 here is refused, saying why and where to run it.
+    with pytest.raises(
+        RuntimeError, match="already runs OpenVINO in fp32; OpenVINO in bf16 must run in another"
+    ):
+        PolicyRuntime.from_checkpoint(ckpt, adapter=adapter, seed=4, backend="openvino-bf16")
+    # bf16 (or f32 where the CPU has no bf16) in its own process: close to torch, far from a wrong network.
+    wire = json.dumps({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in obs.items()})
+    child = subprocess.run(
+        [sys.executable, "-c", BF16_CHILD, str(ckpt), str(adapter)],
+        input=wire,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert child.returncode == 0, child.stderr[-3000:]
+    diff = json.loads(child.stdout.strip().splitlines()[-1])["diff"]
+    assert diff < 0.1 * moved, (diff, moved)
     with pytest.raises(ValueError, match="unknown OpenVINO precision 'int8'"):
         OpenVinoPolicy(exported_folder(ckpt), precision="int8")
 
