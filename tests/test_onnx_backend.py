@@ -183,20 +183,17 @@ def test_runtime_onnxruntime_backend_exports_once_and_matches_torch(checkpoints)
 
 # The bf16 half of the test below, in a process of its own: OpenVINO runs one precision per process
 # (deco.backends.openvino_policy), and this one already runs fp32. argv: checkpoint, adapter; stdin: the
-# observation as JSON.
+# observation as JSON; stdout: the action chunk as JSON.
 BF16_CHILD = """
 import json, sys
-import numpy as np, torch
-from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
+import numpy as np
 from deco.backends.openvino_policy import OpenVinoPolicy
 from deco.runtime import PolicyRuntime
-obs = json.loads(sys.stdin.read())
-obs = {k: (np.asarray(v, dtype=np.uint8) if k.startswith("observation.images") else np.asarray(v))
-       if isinstance(v, list) else v for k, v in obs.items()}
-want = PolicyRuntime.from_checkpoint(sys.argv[1], adapter=sys.argv[2], seed=4).predict_action_chunk(obs)
+obs = {k: np.asarray(v, dtype=np.uint8 if k.startswith("observation.images") else None) if isinstance(v, list)
+       else v for k, v in json.loads(sys.stdin.read()).items()}
 rt = PolicyRuntime.from_checkpoint(sys.argv[1], adapter=sys.argv[2], seed=4, backend="openvino-bf16")
 assert isinstance(rt.net, OpenVinoPolicy) and rt.net.precision == "bf16"
-print(json.dumps({"diff": float(np.abs(rt.predict_action_chunk(obs) - want).max())}))
+print(json.dumps(rt.predict_action_chunk(obs).tolist()))
 """
 
 
@@ -233,7 +230,7 @@ def test_openvino_backends_run_the_export_in_fp32_and_in_bf16(checkpoints):
         timeout=300,
     )
     assert child.returncode == 0, child.stderr[-3000:]
-    diff = json.loads(child.stdout.strip().splitlines()[-1])["diff"]
+    diff = np.abs(np.asarray(json.loads(child.stdout.strip().splitlines()[-1])) - want).max()
     assert diff < 0.1 * moved, (diff, moved)
     with pytest.raises(ValueError, match="unknown OpenVINO precision 'int8'"):
         OpenVinoPolicy(exported_folder(ckpt), precision="int8")
