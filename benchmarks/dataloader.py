@@ -5,8 +5,10 @@ taxels, 28-D state/action, episodes of 450 frames; DECO-50 averages ~600), conve
 and times `ChunkDataset` items (letterbox to 256x256, chunk 32) in random order in this one process (=
 one DataLoader worker). For comparison it times the reference's pattern on the same files: unpickle the
 episode's whole table for every sample (DECO-50 / SIM loaders), or open a new video decoder for every
-frame and camera (RoboTwin loader). It also times the same episodes as DECO-50 is released, one
-`.tar.gz` (and one `.tar`) per episode read in place, against the extracted folders.
+frame and camera (RoboTwin loader), and the LeRobot reader as it was before frames were fitted to the
+model's input while FFmpeg converts them (full-size RGB, then PIL's letterbox). It also times the same
+episodes as DECO-50 is released, one `.tar.gz` (and one `.tar`) per episode read in place, against the
+extracted folders.
 
     python benchmarks/dataloader.py [--frames 450] [--episodes 2] [--samples 200]
 """
@@ -123,11 +125,25 @@ def reference_video_item(src, index: int, lengths: list[int]) -> list[np.ndarray
     e = src._episodes[ep]
     out = []
     for cam in src.cameras:
-        path, t0 = e.videos[cam]
+        path, t0 = e.videos[src._camera_key[cam]]
         dec = VideoDecoder(path)
         out.append(letterbox(dec.frame_at(t0 + frame / src.fps), SIZE))
         dec.close()
     return out
+
+
+class FullSizeFrames:
+    """A LeRobot source as it read before the fit reached the decoder: every frame converted to RGB at
+    full size, then letterboxed by `ChunkDataset` (PIL)."""
+
+    def __init__(self, source: object) -> None:
+        self._source = source
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._source, name)
+
+    def read_images(self, ep: int, frame: int, **_: object) -> dict[str, np.ndarray]:
+        return self._source.read_images(ep, frame)  # type: ignore[attr-defined]
 
 
 def main() -> None:
@@ -198,6 +214,10 @@ def main() -> None:
         ds_lr.__getitem__, args.samples, len(ds_lr)
     )
     results["LeRobot v3 (H.264), ChunkDataset, sequential"] = args.samples / _sequential(ds_lr, args.samples)
+    ds_full = ChunkDataset(FullSizeFrames(lr), eps, CHUNK, image_size=SIZE)
+    results["LeRobot v3 (H.264), full-size RGB then letterbox, random order"] = time_items(
+        ds_full.__getitem__, args.samples, len(ds_full)
+    )
     results["LeRobot v3 (H.264), reference pattern (decoder per frame)"] = time_items(
         lambda i: reference_video_item(lr, i, lr.episode_lengths), args.samples // 3, len(ds_lr)
     )
@@ -208,9 +228,10 @@ def main() -> None:
         f"speed-up over the reference pattern, DECO-50 layout: {results['DECO-50 layout, ChunkDataset'] / ref:.1f}x"
     )
     vref = results["LeRobot v3 (H.264), reference pattern (decoder per frame)"]
-    print(
-        f"speed-up over the reference pattern, LeRobot video:  {results['LeRobot v3 (H.264), ChunkDataset, random order'] / vref:.1f}x"
-    )
+    lr_random = results["LeRobot v3 (H.264), ChunkDataset, random order"]
+    print(f"speed-up over the reference pattern, LeRobot video:  {lr_random / vref:.1f}x")
+    full = results["LeRobot v3 (H.264), full-size RGB then letterbox, random order"]
+    print(f"fitting frames in the decoder, LeRobot random order: {lr_random / full:.2f}x")
     if tmp is not None:
         tmp.cleanup()
 

@@ -12,7 +12,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from deco.constants import ACTION, OBS_STATE, TASK_INDEX, tactile_key
+from deco.constants import ACTION, OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data import DatasetError, LeRobotWriter, open_dataset
 from deco.data.convert import convert_to_lerobot
 from deco.data.lerobot import LeRobotSource
@@ -195,6 +195,77 @@ def test_sequential_decoding_does_not_seek(tmp_path):
     assert len(decoders) == 1 and next(iter(decoders.values())).seeks == 1  # the first open only
     src.read_images(0, 1)  # backwards: one seek
     assert next(iter(decoders.values())).seeks == 2
+
+
+def test_random_access_to_key_frames_decodes_one_frame_each(tmp_path):
+    """Timestamps a hair before their frame's (float32, as LeRobot tables hold them) must not seek to the
+    key frame before: with every frame a key frame, one random access decodes one frame."""
+    from deco.data.video import VideoDecoder, VideoEncoder
+
+    frames = [np.full((H, W, 3), 4 * i, np.uint8) for i in range(40)]
+    with VideoEncoder(tmp_path / "v.mp4", fps=30, width=W, height=H, gop=1) as enc:
+        for f in frames:
+            enc.add(f)
+    dec = VideoDecoder(tmp_path / "v.mp4")
+    order = np.random.default_rng(0).permutation(40)
+    for i in order:
+        im = dec.frame_at(float(np.float32(i / 30)))
+        assert abs(int(im.mean()) - 4 * int(i)) <= 2, i
+    assert dec.seeks == 40 - sum(int(b) == int(a) + 1 for a, b in zip(order, order[1:]))
+    assert dec.decoded == 40
+    dec.close()
+    with VideoEncoder(tmp_path / "g8.mp4", fps=30, width=W, height=H, gop=8) as enc:  # key frames 0, 8, ...
+        for f in frames:
+            enc.add(f)
+    dec = VideoDecoder(tmp_path / "g8.mp4")
+    if dec._key_pts is None:
+        pytest.skip("this PyAV does not expose the container's index")
+    assert len(dec._key_pts) == 5
+    dec.frame_at(1 / 30)  # seek to 0, decode 0-1
+    dec.frame_at(float(np.float32(6 / 30)))  # no key frame in 2-6: decode forward
+    assert (dec.seeks, dec.decoded) == (1, 7)
+    dec.frame_at(float(np.float32(19 / 30)))  # key frame 16 ahead: seek to it, decode 16-19
+    assert (dec.seeks, dec.decoded) == (2, 11)
+    dec.frame_at(float(np.float32(17 / 30)))  # backwards: seek to 16, decode 16-17
+    assert (dec.seeks, dec.decoded) == (3, 13)
+    dec.close()
+
+
+@pytest.mark.parametrize("codec", ["libsvtav1", "libx264"])
+def test_frames_fit_to_a_smaller_input_are_scaled_while_converted(tmp_path, codec):
+    """`fit` scales in FFmpeg's YUV->RGB pass; the sample matches a full decode run through prepare_image
+    to within a few grey levels, in both fit modes, and a chunk dataset gets the same tensors either way."""
+    from deco.data import ChunkDataset
+    from deco.data.transforms import letterbox, prepare_image, resize
+
+    write_v3_by_hand(tmp_path, [5, 7, 4, 6, 3], codec=codec)
+    src = open_dataset(tmp_path)
+    for (i, f), size in [((0, 0), (32, 32)), ((3, 5), (24, 40)), ((1, 6), (48, 48))]:
+        full = src.read_images(i, f)["left"]
+        for mode, reference in (("letterbox", letterbox), ("resize", resize)):
+            fitted = src.read_images(i, f, fit=size, fit_mode=mode)["left"]
+            assert fitted.shape == (*size, 3) and fitted.dtype == np.uint8
+            assert prepare_image(fitted, size, mode) is fitted  # nothing left for prepare_image to do
+            diff = np.abs(fitted.astype(np.int16) - reference(full, size).astype(np.int16))
+            assert diff.mean() < 4 and _psnr(fitted, reference(full, size)) > 34, (
+                i,
+                f,
+                size,
+                mode,
+            )  # seen: 1.2-2.8, 37-43 dB
+    letterboxed = src.read_images(0, 0, fit=(32, 32))["left"]  # 64x96 -> 21x32, centred, grey above/below
+    assert (
+        (letterboxed[:5] == 128).all()
+        and (letterboxed[-6:] == 128).all()
+        and (letterboxed[6:26] != 128).any()
+    )
+    assert src.read_images(0, 0, fit=(128, 128))["left"].shape == (H, W, 3)  # larger than the frame: as is
+    with pytest.raises(ValueError, match="unknown resize mode"):
+        src.read_images(0, 0, fit=(32, 32), fit_mode="crop")
+    ds = ChunkDataset(src, list(range(5)), 4, image_size=(32, 32))
+    view = ds[3][image_key("left")]
+    assert view.shape == (3, 32, 32)
+    np.testing.assert_array_equal(view.permute(1, 2, 0).numpy(), src.read_images(0, 3, fit=(32, 32))["left"])
 
 
 def test_reads_v21(tmp_path):

@@ -393,7 +393,10 @@ class LeRobotSource(EpisodeSource):
         pool = cache.get("decoders")
         if pool is None:
             pool = cache["decoders"] = DecoderPool(self.max_open_videos)
-        return {cam: self._frame(e, frame, key, pool) for cam, key in self._camera_key.items()}
+        return {
+            cam: self._frame(e, frame, key, pool, fit=fit, fit_mode=fit_mode)
+            for cam, key in self._camera_key.items()
+        }
 
     def read_tactile_images(self, ep: int, frame: int) -> dict[str, np.ndarray]:
         from deco.data.video import DecoderPool
@@ -405,12 +408,21 @@ class LeRobotSource(EpisodeSource):
             pool = cache["decoders"] = DecoderPool(self.max_open_videos)
         return {s: self._frame(e, frame, key, pool) for s, key in self._tactile_image_key.items()}
 
-    def _frame(self, e: _Ep, frame: int, key: str, pool: Any) -> np.ndarray:
+    def _frame(
+        self,
+        e: _Ep,
+        frame: int,
+        key: str,
+        pool: Any,
+        *,
+        fit: tuple[int, int] | None = None,
+        fit_mode: str = "letterbox",
+    ) -> np.ndarray:
         if key not in e.videos:
             return self._png_frame(e, frame, key)
         path, t0 = e.videos[key]
         try:
-            return pool.get(path).frame_at(t0 + float(e.timestamps[frame]))
+            return pool.get(path).frame_at(t0 + float(e.timestamps[frame]), fit=fit, fit_mode=fit_mode)
         except DatasetError as err:
             raise DatasetError(err.reason, path=path, episode=e.name, frame=frame) from err
 

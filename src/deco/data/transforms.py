@@ -14,22 +14,43 @@ ResizeMode = Literal["letterbox", "resize"]
 LETTERBOX_FILL = 128  # grey, as the reference pads
 
 
+def fitted_size(
+    height: int, width: int, size: tuple[int, int], mode: ResizeMode = "letterbox"
+) -> tuple[int, int]:
+    """(height, width) an image of `height` x `width` is scaled to before `prepare_image` pads it to
+    `size`: the aspect-preserving fit for "letterbox", `size` itself for "resize"."""
+    th, tw = size
+    if mode == "resize":
+        return th, tw
+    if mode != "letterbox":
+        raise ValueError(f"unknown resize mode {mode!r}; choose 'letterbox' or 'resize'")
+    scale = min(th / height, tw / width)
+    return max(1, round(height * scale)), max(1, round(width * scale))
+
+
+def pad_letterbox(image: np.ndarray, size: tuple[int, int], fill: int = LETTERBOX_FILL) -> np.ndarray:
+    """Centre uint8 [h,w,3] (already scaled to fit) on a grey canvas of `size` = (height, width)."""
+    th, tw = size
+    nh, nw = image.shape[:2]
+    if (nh, nw) == (th, tw):
+        return image
+    out = np.full((th, tw, 3), fill, dtype=np.uint8)
+    top, left = (th - nh) // 2, (tw - nw) // 2
+    out[top : top + nh, left : left + nw] = image
+    return out
+
+
 def letterbox(image: np.ndarray, size: tuple[int, int], fill: int = LETTERBOX_FILL) -> np.ndarray:
     """Scale uint8 [H,W,3] to fit `size` = (height, width) keeping its aspect ratio; pad the rest grey,
     centred. Bilinear (antialiased) resampling."""
     from PIL import Image
 
-    th, tw = size
     h, w = image.shape[:2]
-    if (h, w) == (th, tw):
+    if (h, w) == tuple(size):
         return image
-    scale = min(th / h, tw / w)
-    nh, nw = max(1, round(h * scale)), max(1, round(w * scale))
+    nh, nw = fitted_size(h, w, size)
     resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))
-    out = np.full((th, tw, 3), fill, dtype=np.uint8)
-    top, left = (th - nh) // 2, (tw - nw) // 2
-    out[top : top + nh, left : left + nw] = resized
-    return out
+    return pad_letterbox(resized, size, fill)
 
 
 def resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:

@@ -4,8 +4,16 @@ Encoding: H.264 (libx264, yuv420p, CRF 18, no B-frames, a key frame every 2 fram
 encoder, so that random access decodes at most one extra frame) by default; AV1 (libsvtav1) on request. Decoding:
 whatever this FFmpeg build decodes; in particular H.264 and AV1 (dav1d), LeRobot's default.
 
-A decoder keeps its container open and remembers where it is: reading the next frame (or one a little
-ahead) decodes forward without seeking; only a jump backwards or far ahead seeks to a key frame.
+A decoder keeps its container open and remembers where it is: reading the next frame, or one ahead with
+no key frame in between, decodes forward without seeking; a jump backwards, or forwards past a key frame
+(the container's index says where they are), seeks to the key frame before the target. Either way a
+random access decodes the fewest frames the video allows: one where every frame is a key frame.
+
+Asked for a frame fitted to a smaller model input (`fit`), the decoder scales it in the same FFmpeg
+(swscale) pass that converts YUV to RGB, with area averaging, and only the decoded frame that is
+returned is converted. Against a full-size conversion followed by `letterbox` (PIL, antialiased
+bilinear) the result differs by about 1 grey level on average (46 dB PSNR, 480x640 H.264 frames fit to
+256x256), as DECO-50's JPEGs read in draft mode differ by 0.4; it takes a tenth of the time.
 """
 
 from __future__ import annotations
@@ -14,10 +22,12 @@ import os
 from collections import OrderedDict
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from deco.data.errors import DatasetError
+from deco.data.transforms import ResizeMode, fitted_size, pad_letterbox
 
 ENCODERS = {"h264": "libx264", "av1": "libsvtav1"}
 _FORWARD_DECODE_LIMIT = 32  # frames: decode forward rather than seek when the target is this close
@@ -112,40 +122,57 @@ class VideoDecoder:
         self.fps = float(rate) if rate else None
         self._frames = None  # iterator over decoded frames, positioned after `_last`
         self._last = None  # the most recently decoded frame (av.VideoFrame)
+        self._key_pts = _key_frame_pts(self._stream)  # sorted, or None where PyAV cannot say
         self.seeks = 0  # how often we had to seek (for tests and benchmarks)
+        self.decoded = 0  # frames decoded
 
-    def _restart(self, timestamp: float) -> None:
+    def _restart(self, timestamp: float, slack: float) -> None:
+        # Seek to the last key frame at or before timestamp + slack, not timestamp itself: a timestamp a hair
+        # before its frame's (float32 timestamps in LeRobot tables) would otherwise land on the key frame
+        # before, and every such access would decode one frame more (43% of random accesses did).
         tb = self._stream.time_base
-        self._container.seek(max(0, int(timestamp / tb)), stream=self._stream, backward=True, any_frame=False)
+        target = max(0, int((timestamp + slack) / tb))
+        self._container.seek(target, stream=self._stream, backward=True, any_frame=False)
         self._frames = self._container.decode(self._stream)
         self._last = None
         self.seeks += 1
 
-    def frame_at(self, timestamp: float, *, tolerance: float | None = None) -> np.ndarray:
-        """RGB uint8 [H,W,3] of the frame shown at `timestamp` seconds (within half a frame)."""
+    def frame_at(
+        self,
+        timestamp: float,
+        *,
+        tolerance: float | None = None,
+        fit: tuple[int, int] | None = None,
+        fit_mode: ResizeMode = "letterbox",
+    ) -> np.ndarray:
+        """RGB uint8 [H,W,3] of the frame shown at `timestamp` seconds (within half a frame). With `fit` =
+        (height, width), a larger frame comes back already prepared for that input size (`prepare_image`
+        with `fit_mode`), scaled while it is converted to RGB; a smaller one comes back as it is."""
         import av
 
         period = 1.0 / (self.fps or 30.0)
         tol = 0.5 * period if tolerance is None else tolerance
         last_t = None if self._last is None else self._last.time
         if last_t is not None and abs(last_t - timestamp) <= tol:
-            return _rgb(self._last)
+            return _rgb(self._last, fit, fit_mode)
+        slack = 0.5 * min(tol, 0.5 * period)
         if (
             self._frames is None
             or last_t is None
             or timestamp < last_t
-            or timestamp - last_t > _FORWARD_DECODE_LIMIT * period
+            or self._seek_is_shorter(timestamp + slack, last_t, period)
         ):
-            self._restart(timestamp)
+            self._restart(timestamp, slack)
         try:
             for frame in self._frames:
                 self._last = frame
+                self.decoded += 1
                 if frame.time is None:
                     continue
                 if frame.time >= timestamp - tol:
                     if abs(frame.time - timestamp) > tol:
                         break
-                    return _rgb(frame)
+                    return _rgb(frame, fit, fit_mode)
         except av.FFmpegError as e:
             self._frames = None
             raise DatasetError(f"cannot decode video at {timestamp:.4f}s: {e}", path=self.path) from e
@@ -153,14 +180,38 @@ class VideoDecoder:
         self._last = None
         raise DatasetError(f"no video frame at {timestamp:.4f}s (within {tol:.4f}s)", path=self.path)
 
+    def _seek_is_shorter(self, target: float, last_t: float, period: float) -> bool:
+        """Whether to seek rather than decode forward from the frame at `last_t` to `target` seconds: when
+        a key frame lies between them beyond the next frame (decoding from it skips the frames before it),
+        or, where the key frames are unknown, when the target is more than _FORWARD_DECODE_LIMIT frames
+        ahead."""
+        if self._key_pts is None:
+            return target - last_t > _FORWARD_DECODE_LIMIT * period
+        tb = self._stream.time_base
+        i = np.searchsorted(self._key_pts, int(target / tb), side="right")  # keys <= target: [:i]
+        return i > 0 and self._key_pts[i - 1] > int(last_t / tb) + 1.5 * period / tb  # beyond the next frame
+
     def close(self) -> None:
         self._container.close()
 
 
-def _rgb(frame: object) -> np.ndarray:
+def _key_frame_pts(stream: Any) -> np.ndarray | None:
+    entries = getattr(stream, "index_entries", None)  # the container's index (mp4: its sync-sample table)
+    if not entries:
+        return None
+    return np.sort(np.array([e.timestamp for e in entries if e.is_keyframe], dtype=np.int64))
+
+
+def _rgb(frame: Any, fit: tuple[int, int] | None = None, fit_mode: ResizeMode = "letterbox") -> np.ndarray:
     # One swscale thread: FFmpeg's scaler keeps a thread pool per context, and a process forked while one
     # exists (DataLoader workers) deadlocks in its next conversion.
-    return frame.reformat(format="rgb24", threads=1).to_ndarray()  # type: ignore[attr-defined]
+    if fit is not None:
+        nh, nw = fitted_size(frame.height, frame.width, fit, fit_mode)
+        if nh < frame.height and nw < frame.width:
+            scaled = frame.reformat(width=nw, height=nh, format="rgb24", interpolation="AREA", threads=1)
+            image = scaled.to_ndarray()
+            return pad_letterbox(image, fit) if fit_mode == "letterbox" else image
+    return frame.reformat(format="rgb24", threads=1).to_ndarray()
 
 
 class DecoderPool:
