@@ -75,13 +75,28 @@ def test_archives_are_read_in_place_with_six_digit_ids(released):
 
 
 def test_reduced_decode_in_draft_mode(released):
+    """A fit smaller than the frame decodes the JPEG DCT-scaled (1/8 here, still >= the 64 px target) and
+    comes back letterboxed: the same pixels as letterboxing that reduced decode, close to a full one's."""
+    from deco.data.transforms import letterbox, resize
+
     root, _ = released
     src = open_dataset(root)
     small = src.read_images(0, 1, fit=(64, 64))["right"]
-    assert small.shape == (720 // 8, 1280 // 8, 3)  # DCT-scaled by 1/8, still >= the 64 px target
+    assert small.shape == (64, 64, 3) and small.flags.writeable
+    with tarfile.open(root / "task0/data-t0-0/episode_0000.tar.gz") as tar:
+        jpg = tar.extractfile("episode_0000/colors/000001_color_1.jpg").read()
+    with Image.open(io.BytesIO(jpg)) as im:
+        im.draft("RGB", (64, 36))
+        reduced = np.asarray(im.convert("RGB"))
+    assert reduced.shape == (720 // 8, 1280 // 8, 3)
+    np.testing.assert_array_equal(small, letterbox(reduced, (64, 64)))
     full = src.read_images(0, 1)["right"]
-    ref = np.asarray(Image.fromarray(full).resize((160, 90), Image.BILINEAR), dtype=np.float64)
-    assert np.abs(ref - small).mean() < 4
+    assert np.abs(letterbox(full, (64, 64)).astype(np.float64) - small).mean() < 4
+    stretched = src.read_images(0, 1, fit=(48, 40), fit_mode="resize")["right"]
+    assert stretched.shape == (48, 40, 3)
+    assert np.abs(resize(full, (48, 40)).astype(np.float64) - stretched).mean() < 4
+    with pytest.raises(ValueError, match="unknown resize mode"):
+        src.read_images(0, 1, fit=(64, 64), fit_mode="crop")
 
 
 def test_index_is_built_once_and_cached(released, index_cache, monkeypatch):

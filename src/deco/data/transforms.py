@@ -6,7 +6,7 @@ belong to the model side.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -40,17 +40,29 @@ def pad_letterbox(image: np.ndarray, size: tuple[int, int], fill: int = LETTERBO
     return out
 
 
+def prepare_pil_image(
+    image: Any, size: tuple[int, int], mode: ResizeMode = "letterbox", fill: int = LETTERBOX_FILL
+) -> np.ndarray:
+    """`prepare_image` of a PIL RGB image, straight from PIL (no copy into numpy first): the same pixels.
+    A writable uint8 [height, width, 3]."""
+    from PIL import Image
+
+    w, h = image.size
+    if (h, w) == tuple(size):
+        return np.array(image)
+    nh, nw = fitted_size(h, w, size, mode)
+    resized = np.array(image.resize((nw, nh), Image.BILINEAR))
+    return pad_letterbox(resized, size, fill) if mode == "letterbox" else resized
+
+
 def letterbox(image: np.ndarray, size: tuple[int, int], fill: int = LETTERBOX_FILL) -> np.ndarray:
     """Scale uint8 [H,W,3] to fit `size` = (height, width) keeping its aspect ratio; pad the rest grey,
     centred. Bilinear (antialiased) resampling."""
     from PIL import Image
 
-    h, w = image.shape[:2]
-    if (h, w) == tuple(size):
+    if image.shape[:2] == tuple(size):
         return image
-    nh, nw = fitted_size(h, w, size)
-    resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))
-    return pad_letterbox(resized, size, fill)
+    return prepare_pil_image(Image.fromarray(image), size, "letterbox", fill)
 
 
 def resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -59,7 +71,7 @@ def resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
     if image.shape[:2] == tuple(size):
         return image
-    return np.array(Image.fromarray(image).resize((size[1], size[0]), Image.BILINEAR))
+    return prepare_pil_image(Image.fromarray(image), size, "resize")
 
 
 def prepare_image(image: np.ndarray, size: tuple[int, int], mode: ResizeMode = "letterbox") -> np.ndarray:
