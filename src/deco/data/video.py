@@ -196,10 +196,11 @@ class VideoDecoder:
 
 
 def _key_frame_pts(stream: Any) -> np.ndarray | None:
-    entries = getattr(stream, "index_entries", None)  # the container's index (mp4: its sync-sample table)
-    if not entries:
-        return None
-    return np.sort(np.array([e.timestamp for e in entries if e.is_keyframe], dtype=np.int64))
+    """Sorted pts of the key frames in the container's index (mp4: its sync-sample table), or None where
+    PyAV does not expose the index or it marks no key frame."""
+    entries = getattr(stream, "index_entries", None)
+    keys = [e.timestamp for e in entries or () if e.is_keyframe]
+    return np.sort(np.array(keys, dtype=np.int64)) if keys else None
 
 
 def _rgb(frame: Any, fit: tuple[int, int] | None = None, fit_mode: ResizeMode = "letterbox") -> np.ndarray:
