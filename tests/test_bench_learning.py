@@ -73,6 +73,23 @@ def test_a_resumed_training_cell_counts_the_time_of_its_interrupted_runs(tmp_pat
     assert "runs" not in bench.result("record:lid_press")  # other cells run once
 
 
+def test_cells_record_the_commit_their_process_started_with(tmp_path, monkeypatch):
+    """A training takes an hour; the checkout may move on meanwhile. Its cell names the code that ran."""
+    import deco.bench.learning as learning
+
+    recipe = Recipe(
+        tasks=("lid_press",), demos=1, eval_episodes=1, policies=(PolicySpec("DECO", "debug", 2),)
+    )
+    bench = LearningBenchmark(tmp_path, recipe, log=lambda *_: None)
+    heads = iter(["aaaa", "bbbb", "cccc"])
+    monkeypatch.setattr(learning, "code_version", lambda: next(heads))
+    monkeypatch.setattr(bench, "record", lambda task: {"line": "recorded"})
+    monkeypatch.setattr(bench, "train", lambda name: {"line": "trained"})
+    monkeypatch.setattr(bench, "write_results", dict)
+    bench.run(["train:DECO"])
+    assert bench.result("record:lid_press")["commit"] == bench.result("train:DECO")["commit"] == "aaaa"
+
+
 def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     out = tmp_path / "bench"
     args = ["bench", "learning", "--out", str(out), *TINY, "--policies", "DECO", "DECO.p"]

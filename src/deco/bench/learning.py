@@ -183,6 +183,7 @@ class LearningBenchmark:
                     f"the recipe asks for {p.preset} for {p.steps} steps"
                 )
         todo = select_cells(self.recipe, cells)
+        version = code_version()  # the code this process runs: a checkout changed meanwhile is not it
         for i, cell in enumerate(todo, 1):
             if self.result(cell) is not None:
                 self.log(f"[{i}/{len(todo)}] {cell}: done before, kept")
@@ -205,7 +206,7 @@ class LearningBenchmark:
                 before = self._time_before(rest[0])
                 wall, cpu, parts = wall + before["wall_s"], cpu + before["cpu_s"], parts + before["parts"]
                 result["runs"] = parts
-            result.update(wall_s=wall, cpu_s=cpu, commit=code_version())
+            result.update(wall_s=wall, cpu_s=cpu, commit=version)
             self._finish(cell, result)
             self.log(f"[{i}/{len(todo)}] {cell}: {result.get('line', 'done')} ({result['wall_s']:.0f} s)")
         return self.write_results()
