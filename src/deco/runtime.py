@@ -36,7 +36,7 @@ import torch
 
 from deco.baselines.policies import load_policy
 from deco.constants import FPS, OBS_STATE, TASK_INDEX
-from deco.data.transforms import prepare_image
+from deco.data.transforms import check_resize_mode, prepare_image
 from deco.observation import Feature, ObservationError, observation_features
 from deco.policy import DecoPolicy
 
@@ -135,8 +135,7 @@ class PolicyRuntime:
         resize = (
             resize or ckpt.get("data", {}).get("resize") or ckpt.get("train", {}).get("resize") or "letterbox"
         )
-        if resize not in ("letterbox", "resize"):
-            raise ValueError(f"unknown resize mode {resize!r}; choose 'letterbox' or 'resize'")
+        check_resize_mode(resize)
         if action_stride < 1:
             raise ValueError(f"action_stride must be >= 1, got {action_stride}")
         plan_len = len(range(0, cfg.chunk_size, action_stride))  # actions of one chunk at this stride

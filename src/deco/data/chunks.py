@@ -28,7 +28,7 @@ import torch
 from deco.constants import ACTION, ACTION_IS_PAD, OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data.errors import DatasetError, SkippedEpisode
 from deco.data.source import EpisodeSource
-from deco.data.transforms import ResizeMode, augment_views, prepare_image
+from deco.data.transforms import ResizeMode, augment_views, check_resize_mode, prepare_image
 
 TACTILE_MEMORY_LIMIT = 4 * 1024**3  # bytes: above this, taxels are read per sample instead of held
 
@@ -83,8 +83,7 @@ class ChunkDataset(torch.utils.data.Dataset):
             raise ValueError(f"obs_horizon must be >= 1, got {obs_horizon}")
         self.obs_horizon = obs_horizon
         self.tactile_image_size = None if tactile_image_size is None else tuple(tactile_image_size)
-        if resize not in ("letterbox", "resize"):
-            raise ValueError(f"unknown resize mode {resize!r}; choose 'letterbox' or 'resize'")
+        check_resize_mode(resize)
         bad = [e for e in episodes if not 0 <= e < source.num_episodes]
         if bad:
             raise ValueError(f"episodes {bad[:5]} out of range: the dataset has {source.num_episodes}")

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from deco.data.errors import DatasetError
-from deco.data.transforms import prepare_pil_image
+from deco.data.transforms import check_resize_mode, prepare_pil_image
 
 
 def decode_image(
@@ -34,8 +34,8 @@ def decode_image(
     PIL before it is copied into numpy: the same pixels, one copy fewer)."""
     from PIL import Image
 
-    if fit is not None and fit_mode not in ("letterbox", "resize"):
-        raise ValueError(f"unknown resize mode {fit_mode!r}; choose 'letterbox' or 'resize'")
+    if fit is not None:
+        check_resize_mode(fit_mode)  # here, not inside the try below, which reports a "corrupt image"
 
     where = where if where is not None else (data if isinstance(data, Path) else None)
     try:

@@ -12,6 +12,14 @@ import numpy as np
 
 ResizeMode = Literal["letterbox", "resize"]
 LETTERBOX_FILL = 128  # grey, as the reference pads
+RESIZE_MODES = ("letterbox", "resize")
+
+
+def check_resize_mode(mode: str) -> ResizeMode:
+    """`mode` when it is one of RESIZE_MODES, else a ValueError that lists them."""
+    if mode not in RESIZE_MODES:
+        raise ValueError(f"unknown resize mode {mode!r}; choose 'letterbox' or 'resize'")
+    return mode  # type: ignore[return-value]
 
 
 def fitted_size(
@@ -20,10 +28,8 @@ def fitted_size(
     """(height, width) an image of `height` x `width` is scaled to before `prepare_image` pads it to
     `size`: the aspect-preserving fit for "letterbox", `size` itself for "resize"."""
     th, tw = size
-    if mode == "resize":
+    if check_resize_mode(mode) == "resize":
         return th, tw
-    if mode != "letterbox":
-        raise ValueError(f"unknown resize mode {mode!r}; choose 'letterbox' or 'resize'")
     scale = min(th / height, tw / width)
     return max(1, round(height * scale)), max(1, round(width * scale))
 
@@ -77,9 +83,8 @@ def resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 def prepare_image(image: np.ndarray, size: tuple[int, int], mode: ResizeMode = "letterbox") -> np.ndarray:
     if mode == "letterbox":
         return letterbox(image, size)
-    if mode == "resize":
-        return resize(image, size)
-    raise ValueError(f"unknown resize mode {mode!r}; choose 'letterbox' or 'resize'")
+    check_resize_mode(mode)
+    return resize(image, size)
 
 
 def augment_views(views, generator):  # type: ignore[no-untyped-def]

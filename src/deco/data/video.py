@@ -13,7 +13,8 @@ Asked for a frame fitted to a smaller model input (`fit`), the decoder scales it
 (swscale) pass that converts YUV to RGB, with area averaging, and only the decoded frame that is
 returned is converted. Against a full-size conversion followed by `letterbox` (PIL, antialiased
 bilinear) the result differs by about 1 grey level on average (46 dB PSNR, 480x640 H.264 frames fit to
-256x256), as DECO-50's JPEGs read in draft mode differ by 0.4; it takes a tenth of the time.
+256x256), as DECO-50's JPEGs read in draft mode differ by 0.4; it takes an eighth of the time
+(1.3 against 10.4 ms for such a frame on the 2-core VM).
 """
 
 from __future__ import annotations
