@@ -81,6 +81,59 @@ def test_step_before_reset_and_truncation():
         e.step(home_action())
 
 
+def test_joint_targets_move_no_faster_than_the_servos_allow():
+    """A jump of the elbow target is spread over steps at MAX_JOINT_SPEED; targets within it, and the hands,
+    are applied exactly; without a limit the jump is applied at once."""
+    from deco.constants import FPS
+    from deco.sim.robot import MAX_JOINT_SPEED
+
+    e = DecoSimEnv("plug_insert", render=False)
+    e.reset(seed=0)
+    home = home_action()
+    a = home.copy()
+    a[JOINT_INDEX] -= 0.5  # 0.5 rad in one step: 15 rad/s
+    a[25] = 1.0  # a hand joint (right thumb rotation) jumps unhindered
+    step = MAX_JOINT_SPEED / FPS
+    for k in range(1, 4):
+        _, _, _, _, info = e.step(a)
+        ctrl = e.data.ctrl[e._actuators]
+        assert ctrl[JOINT_INDEX] == pytest.approx(home[JOINT_INDEX] - k * step)
+        assert ctrl[25] == 1.0
+        assert info["rate_limited"] == 1 and info["rate_limited_steps"] == k
+    small = e.data.ctrl[e._actuators].copy()
+    small[JOINT_INDEX] -= 0.5 * step  # within the limit: applied bit for bit
+    _, _, _, _, info = e.step(small)
+    np.testing.assert_array_equal(e.data.ctrl[e._actuators], small)
+    assert info["rate_limited"] == 0 and info["rate_limited_steps"] == 3
+    e.reset(seed=0)
+    assert e.step(home)[4]["rate_limited_steps"] == 0  # the count starts again with each episode
+
+    free = DecoSimEnv("plug_insert", render=False, max_joint_speed=None)
+    free.reset(seed=0)
+    free.step(a)
+    assert free.data.ctrl[free._actuators][JOINT_INDEX] == a[JOINT_INDEX]
+    with pytest.raises(ValueError, match="max_speed"):
+        DecoSimEnv("plug_insert", render=False, max_joint_speed=0.0)
+
+
+def test_the_experts_never_meet_the_joint_speed_limit():
+    """Every scripted expert moves its arms slower than the servos' limit, so the limit leaves demos as they
+    were; a full episode of each task, checked on every step."""
+    from deco.sim.experts import make_expert
+
+    for task in TASKS:
+        e = DecoSimEnv(task, render=False)
+        obs, _ = e.reset(seed=3)
+        expert = make_expert(e)
+        expert.reset()
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = e.step(expert.select_action(obs))
+            done = terminated or truncated
+        assert info["success"], task
+        assert info["rate_limited_steps"] == 0, task
+
+
 def test_registry_holds_real_tasks_and_suggests_names():
     assert set(TASKS) == {"pick_place", "lid_press", "plug_insert"}
     assert sorted(t.task_index for t in TASKS.values()) == [0, 1, 2]

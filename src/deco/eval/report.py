@@ -54,6 +54,8 @@ def summarize(results: Sequence[EpisodeResult], task: str) -> dict[str, Any]:
         "per_stage": per_stage,
         "failures": dict(sorted(failures.items())),
         "mean_steps": sum(r.steps for r in results) / n if n else 0.0,
+        "rate_limited_steps": sum(r.rate_limited_steps for r in results),
+        "rate_limited_episodes": sum(r.rate_limited_steps > 0 for r in results),
         "mean_seconds": sum(r.seconds for r in results) / n if n else 0.0,
     }
     summary["table"] = format_table(summary)
@@ -78,6 +80,11 @@ def format_table(summary: Mapping[str, Any]) -> str:
         )
     for kind, count in summary["failures"].items():
         lines.append(f"| failure: {kind} | {count}/{n} | {count / n:.1%} | |")
+    if summary.get("rate_limited_steps"):
+        lines.append(
+            f"| joint targets slowed to the servos' speed | {summary['rate_limited_episodes']}/{n} episodes, "
+            f"{summary['rate_limited_steps']} steps | | |"
+        )
     lines.append(
         f"\nmean episode length {summary['mean_steps']:.1f} steps, {summary['mean_seconds']:.2f} s wall time"
     )

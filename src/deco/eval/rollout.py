@@ -47,6 +47,8 @@ class EpisodeResult:
     # Per stage, whether that stage's own condition held at some step (the simulator's "stages_reached");
     # None when the simulator did not report it, and the cumulative `stage` is all there is.
     stages_reached: tuple[bool, ...] | None = None
+    # Steps at which the simulator slowed a joint target that moved faster than its servos allow.
+    rate_limited_steps: int = 0
 
     def reached(self, i: int) -> bool:
         """Whether stage i (0-based) was reached: from its own condition when known, else cumulatively."""
@@ -199,4 +201,5 @@ def _run_episode(
         video=video,
         error=error,
         stages_reached=None if reached is None else tuple(bool(x) for x in reached),
+        rate_limited_steps=int(info.get("rate_limited_steps", 0)),
     )

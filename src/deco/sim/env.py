@@ -10,7 +10,11 @@
 whether stage i's own condition held at any step, whatever happened to the stages before it.
 
 Actions are 28-D joint-position targets in `deco.constants.JOINT_NAMES` order, clipped to the joint
-ranges, held for one 30 Hz control step (several physics substeps). Rendering is offscreen; on Linux
+ranges, held for one 30 Hz control step (several physics substeps). Like a real arm controller, the
+servos limit how fast a target moves: an arm or head target more than `max_joint_speed / 30` rad from the
+previous one is moved that far towards it (`info["rate_limited"]` counts the joints so limited this step,
+`info["rate_limited_steps"]` the steps of the episode that had any), so a policy cannot slam a part home
+with a jump no robot could follow. Rendering is offscreen; on Linux
 `deco.sim` selects `MUJOCO_GL=egl` unless the variable is already set. Shadows, reflections and
 multisampling are off so that both cameras render in a few milliseconds on a CPU.
 """
@@ -30,7 +34,13 @@ from deco.constants import (
     image_key,
     tactile_key,
 )
-from deco.sim.robot import PHYSICS_STEPS_PER_CONTROL, home_action, joint_ranges
+from deco.sim.robot import (
+    MAX_JOINT_SPEED,
+    PHYSICS_STEPS_PER_CONTROL,
+    home_action,
+    joint_ranges,
+    joint_step_limits,
+)
 from deco.sim.tactile import TactileHands
 from deco.sim.tasks import Task, get_task
 
@@ -65,6 +75,7 @@ class DecoSimEnv:
         render: bool = True,
         seed: int | None = None,
         max_steps: int | None = None,
+        max_joint_speed: float | None = MAX_JOINT_SPEED,
     ) -> None:
         self.task = get_task(task) if isinstance(task, str) else task
         self.model = mujoco.MjModel.from_xml_string(self.task.scene_xml())
@@ -77,6 +88,7 @@ class DecoSimEnv:
         self._joint_dadr = np.array([self.model.jnt_dofadr[self.model.joint(n).id] for n in JOINT_NAMES])
         self._actuators = np.array([self.model.actuator(n).id for n in JOINT_NAMES])
         self._ranges = joint_ranges()
+        self._step_limits = joint_step_limits(max_joint_speed)  # rad per control step; inf: unlimited
         self.tactile = TactileHands(self.model, TACTILE_SENSORS)
         self._renderer: mujoco.Renderer | None = None
         if render:
@@ -90,6 +102,8 @@ class DecoSimEnv:
         self._rng = np.random.default_rng(seed)
         self.steps = 0
         self.stage = 0
+        self.rate_limited_steps = 0
+        self._rate_limited = 0
         self._reached = [False] * len(self.stages)
         self._needs_reset = True
 
@@ -109,6 +123,8 @@ class DecoSimEnv:
             mujoco.mj_step(m, d)
         self.steps = 0
         self.stage = 0
+        self.rate_limited_steps = 0
+        self._rate_limited = 0
         self._reached = [False] * len(self.stages)
         self._needs_reset = False
         status = self.task.evaluate(m, d)
@@ -127,7 +143,15 @@ class DecoSimEnv:
             bad = [JOINT_NAMES[i] for i in np.flatnonzero(~np.isfinite(a))]
             raise ValueError(f"action has NaN or inf at {bad} (step {self.steps})")
         m, d = self.model, self.data
-        d.ctrl[self._actuators] = np.clip(a, self._ranges[:, 0], self._ranges[:, 1])
+        target = np.clip(a, self._ranges[:, 0], self._ranges[:, 1])
+        previous = d.ctrl[self._actuators]
+        jump = target - previous
+        over = np.abs(jump) > self._step_limits
+        # Only the joints over the limit change, so that targets within it are applied bit for bit.
+        target[over] = previous[over] + np.sign(jump[over]) * self._step_limits[over]
+        self._rate_limited = int(over.sum())
+        self.rate_limited_steps += bool(self._rate_limited)
+        d.ctrl[self._actuators] = target
         for _ in range(PHYSICS_STEPS_PER_CONTROL):
             mujoco.mj_step(m, d)
         self.task.after_step(m, d)
@@ -192,6 +216,8 @@ class DecoSimEnv:
             "failure": failure,
             "step": self.steps,
             "stages_reached": list(self._reached),
+            "rate_limited": self._rate_limited,
+            "rate_limited_steps": self.rate_limited_steps,
         }
 
     def _couple_fingers(self) -> None:

@@ -75,6 +75,11 @@ HAND_RANGES = {
 }
 HEAD_RANGES = {"head_yaw": (-1.2, 1.2), "head_pitch": (-0.3, 1.3)}
 ARM_KP, HAND_KP, HEAD_KP = 600.0, 3.0, 30.0
+# The arm and head servos' fastest target motion (rad/s), as a real arm controller limits joint speed: a
+# target further from the last one than one control step allows is approached at this speed instead. The
+# scripted experts move at most 1.9 rad/s. The hands need no limit: their force-limited actuators bound
+# their speed (at most 8 rad/s measured).
+MAX_JOINT_SPEED = 3.0
 HAND_FORCE_LIMIT = 0.4  # N m per finger actuator: bounds the grasp force
 
 
@@ -423,6 +428,21 @@ HOME = {
     "thumb_rotation": 0.3,
     "head_pitch": 1.1,
 }
+
+
+def joint_step_limits(max_speed: float | None = MAX_JOINT_SPEED) -> np.ndarray:
+    """[28] the most a joint target may move in one control step (rad), in JOINT_NAMES order.
+
+    Arm and head joints move at most `max_speed` rad/s; hand joints and every joint with `max_speed`
+    None are unlimited (inf)."""
+    if max_speed is not None and not max_speed > 0:
+        raise ValueError(f"max_speed must be positive (rad/s) or None for no limit, got {max_speed}")
+    out = np.full(len(JOINT_NAMES), np.inf)
+    if max_speed is not None:
+        for i, name in enumerate(JOINT_NAMES):
+            if not name.removeprefix("left_").removeprefix("right_").startswith("hand_"):
+                out[i] = max_speed / FPS
+    return out
 
 
 def home_action() -> np.ndarray:
