@@ -106,6 +106,11 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     assert (out / "results.png").stat().st_size > 1000
     table = (out / "results.md").read_text()
     assert "| DECO.p | `lid_press` |" in table
+    header, _, *body = table.splitlines()
+    assert "mean steps" in header and "speed-limited episodes" in header
+    for line in body:  # every evaluation counts the episodes the simulator's joint-speed limit touched
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert len(cells) == 9 and cells[6].isdigit() and int(cells[6]) <= 1
     train = json.loads((out / "cells" / "train__DECO.p.json").read_text())
     assert (
         train["base_checkpoint"] == json.loads((out / "cells" / "train__DECO.json").read_text())["checkpoint"]

@@ -385,23 +385,42 @@ def _pct(x: float) -> str:
     return f"{100 * x:.0f}%"
 
 
+# The results table's columns. "mean steps" is the mean episode length (a success ends an episode, so a
+# policy that slams a part home shows few steps); "speed-limited episodes" counts the episodes in which
+# DECO-Sim slowed a joint target that moved faster than its servos allow (deco.sim.robot.MAX_JOINT_SPEED).
+TABLE_COLUMNS = (
+    "policy",
+    "task",
+    "success",
+    "Wilson 95%",
+    "stages reached",
+    "mean steps",
+    "speed-limited episodes",
+    "trainable params",
+    "train CPU",
+)
+TABLE_ALIGN = ("left", "left", "left", "left", "left", "right", "right", "right", "right")
+_ALIGN = {"left": "---", "right": "---:"}
+
+
 def results_table(results: dict) -> str:
     """The markdown table of a benchmark's results.json (one row per policy and task)."""
-    lines = [
-        "| policy | task | success | Wilson 95% | stages reached | trainable params | train CPU |",
-        "|---|---|---|---|---|---:|---:|",
-    ]
+    lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "|".join(_ALIGN[a] for a in TABLE_ALIGN) + "|"]
     for r in results["rows"]:
         ev = r["eval"]
         if ev is None:
-            cells = ["not run", "", ""]
+            cells = ["not run", "", "", "", ""]
         else:
             lo, hi = ev["ci95"]
             stages = ", ".join(f"{s['name']} {s['reached']}" for s in ev["per_stage"])
+            # Evaluations made before DECO-Sim limited joint speeds have no count: left blank, not zero.
+            slowed = ev.get("rate_limited_episodes")
             cells = [
                 f"{ev['successes']}/{ev['episodes']} ({_pct(ev['success_rate'])})",
                 f"[{_pct(lo)}, {_pct(hi)}]",
                 stages,
+                f"{ev['mean_steps']:.0f}",
+                "" if slowed is None else f"{slowed}",
             ]
         params = f"{r['trainable_params']:,}" if r["trainable_params"] is not None else ""
         cpu = f"{r['train_cpu_s'] / 60:.0f} min" if r["train_cpu_s"] is not None else ""
@@ -430,7 +449,6 @@ def readme_json(results: dict) -> dict:
     """The results as a table for `benchmarks/readme_tables.py` (one row per policy and task)."""
     commits = sorted({r["eval"].get("commit", "unknown") for r in results["rows"] if r["eval"]})
     m = results["machine"]
-    columns = ["policy", "task", "success", "Wilson 95%", "stages reached", "trainable params", "train CPU"]
     ran = {
         **results,
         "rows": [r for r in results["rows"] if r["eval"] is not None],
@@ -441,8 +459,8 @@ def readme_json(results: dict) -> dict:
         "commit": ", ".join(commits) or "unknown",
         "date": m["date"],
         "machine": f"{m['cpus']}-CPU {m['processor']}, torch {m['torch']}, {m['threads']} threads",
-        "columns": columns,
-        "align": ["left", "left", "left", "left", "left", "right", "right"],
+        "columns": list(TABLE_COLUMNS),
+        "align": list(TABLE_ALIGN),
         "rows": rows,
     }
 
