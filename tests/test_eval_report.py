@@ -41,6 +41,15 @@ def test_summary_counts_stages_and_failures(tmp_path):
     assert paths["summary"].read_text().startswith("## t: 1/4")
 
 
+def test_summary_counts_the_episodes_the_joint_speed_limit_slowed():
+    from dataclasses import replace
+
+    results = [replace(_result(0, 3, None), rate_limited_steps=4), _result(1, 1, "timeout")]
+    s = summarize(results, "t")
+    assert s["rate_limited_steps"] == 4 and s["rate_limited_episodes"] == 1
+    assert "| joint targets slowed to the servos' speed | 1/2 episodes, 4 steps | 50.0% |" in s["table"]
+
+
 def test_stages_are_counted_from_their_own_conditions():
     # pick_place-like: the block was knocked upward (stage 2 held) while the plate never moved (stage 1 did
     # not); the cumulative stage is 0. Counted from its own condition, stage 2 is reached and stage 1 is not.

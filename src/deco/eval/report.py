@@ -80,10 +80,11 @@ def format_table(summary: Mapping[str, Any]) -> str:
         )
     for kind, count in summary["failures"].items():
         lines.append(f"| failure: {kind} | {count}/{n} | {count / n:.1%} | |")
-    if summary.get("rate_limited_steps"):
+    if "rate_limited_episodes" in summary:  # absent from summaries written before DECO-Sim limited speeds
+        k = summary["rate_limited_episodes"]
         lines.append(
-            f"| joint targets slowed to the servos' speed | {summary['rate_limited_episodes']}/{n} episodes, "
-            f"{summary['rate_limited_steps']} steps | | |"
+            f"| joint targets slowed to the servos' speed | {k}/{n} episodes, {summary['rate_limited_steps']} "
+            f"steps | {k / n if n else 0:.1%} | |"
         )
     lines.append(
         f"\nmean episode length {summary['mean_steps']:.1f} steps, {summary['mean_seconds']:.2f} s wall time"
