@@ -107,10 +107,10 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     table = (out / "results.md").read_text()
     assert "| DECO.p | `lid_press` |" in table
     header, _, *body = table.splitlines()
-    assert "mean steps" in header and "speed-limited episodes" in header
-    for line in body:  # every evaluation counts the episodes the simulator's joint-speed limit touched
+    assert "mean steps" in header and "steps slowed" in header
+    for line in body:  # every evaluation reports the share of steps the simulator's joint-speed limit slowed
         cells = [c.strip() for c in line.strip("|").split("|")]
-        assert len(cells) == 9 and cells[6].isdigit() and int(cells[6]) <= 1
+        assert len(cells) == 9 and cells[6].endswith("%") and 0 <= float(cells[6][:-1]) <= 100
     train = json.loads((out / "cells" / "train__DECO.p.json").read_text())
     assert (
         train["base_checkpoint"] == json.loads((out / "cells" / "train__DECO.json").read_text())["checkpoint"]

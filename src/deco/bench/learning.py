@@ -386,7 +386,7 @@ def _pct(x: float) -> str:
 
 
 # The results table's columns. "mean steps" is the mean episode length (a success ends an episode, so a
-# policy that slams a part home shows few steps); "speed-limited episodes" counts the episodes in which
+# policy that slams a part home shows few steps); "steps slowed" is the share of all steps at which
 # DECO-Sim slowed a joint target that moved faster than its servos allow (deco.sim.robot.MAX_JOINT_SPEED).
 TABLE_COLUMNS = (
     "policy",
@@ -395,7 +395,7 @@ TABLE_COLUMNS = (
     "Wilson 95%",
     "stages reached",
     "mean steps",
-    "speed-limited episodes",
+    "steps slowed",
     "trainable params",
     "train CPU",
 )
@@ -414,13 +414,14 @@ def results_table(results: dict) -> str:
             lo, hi = ev["ci95"]
             stages = ", ".join(f"{s['name']} {s['reached']}" for s in ev["per_stage"])
             # Evaluations made before DECO-Sim limited joint speeds have no count: left blank, not zero.
-            slowed = ev.get("rate_limited_episodes")
+            slowed = ev.get("rate_limited_steps")
+            steps = ev["mean_steps"] * ev["episodes"]
             cells = [
                 f"{ev['successes']}/{ev['episodes']} ({_pct(ev['success_rate'])})",
                 f"[{_pct(lo)}, {_pct(hi)}]",
                 stages,
                 f"{ev['mean_steps']:.0f}",
-                "" if slowed is None else f"{slowed}",
+                "" if slowed is None else f"{100 * slowed / max(steps, 1):.1f}%",
             ]
         params = f"{r['trainable_params']:,}" if r["trainable_params"] is not None else ""
         cpu = f"{r['train_cpu_s'] / 60:.0f} min" if r["train_cpu_s"] is not None else ""
