@@ -19,13 +19,13 @@ import numpy as np
 import torch
 
 from deco.baselines.act import ACTPolicy
+from deco.bench.learning import EVAL_SEED
 from deco.constants import FPS, LEFT_ARM_SLICE, OBS_STATE, RIGHT_ARM_SLICE
 from deco.runtime import PolicyRuntime
 from deco.sim.env import DecoSimEnv
 from deco.sim.robot import MAX_JOINT_SPEED
 
 ARMS = np.r_[LEFT_ARM_SLICE, RIGHT_ARM_SLICE]
-FIRST_SEED = 100_000  # deco.bench.learning.EVAL_SEED
 
 
 def chunk_speeds(runtime: PolicyRuntime, observations: list[dict]) -> tuple[np.ndarray, np.ndarray]:
@@ -54,10 +54,10 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     with DecoSimEnv(args.task, image_size=tuple(args.image_size)) as env:
-        observations = [env.reset(seed=FIRST_SEED + k)[0] for k in range(args.seeds)]
+        observations = [env.reset(seed=EVAL_SEED + k)[0] for k in range(args.seeds)]
     limit = MAX_JOINT_SPEED / FPS
     print(
-        f"{args.task}, {args.seeds} seeds from {FIRST_SEED}; DECO-Sim follows at most {limit:.3f} rad per step"
+        f"{args.task}, {args.seeds} seeds from {EVAL_SEED}; DECO-Sim follows at most {limit:.3f} rad per step"
     )
     print(
         "| checkpoint | sampling steps | step inside chunk, median / max | first target from joints, median / max |"

@@ -430,6 +430,11 @@ HOME = {
 }
 
 
+def _side_free(joint: str) -> str:
+    """A joint's name without its side: "hand_index", "elbow", "head_yaw"."""
+    return joint.removeprefix("left_").removeprefix("right_")
+
+
 def joint_step_limits(max_speed: float | None = MAX_JOINT_SPEED) -> np.ndarray:
     """[28] the most a joint target may move in one control step (rad), in JOINT_NAMES order.
 
@@ -440,7 +445,7 @@ def joint_step_limits(max_speed: float | None = MAX_JOINT_SPEED) -> np.ndarray:
     out = np.full(len(JOINT_NAMES), np.inf)
     if max_speed is not None:
         for i, name in enumerate(JOINT_NAMES):
-            if not name.removeprefix("left_").removeprefix("right_").startswith("hand_"):
+            if not _side_free(name).startswith("hand_"):
                 out[i] = max_speed / FPS
     return out
 
@@ -458,7 +463,7 @@ def joint_ranges() -> np.ndarray:
     """[28, 2] lower/upper limits in JOINT_NAMES order (the mirrored joints' ranges mirrored)."""
     out = []
     for name in JOINT_NAMES:
-        short = name.removeprefix("left_").removeprefix("right_")
+        short = _side_free(name)
         if short.startswith("hand_"):
             out.append(HAND_RANGES[short.removeprefix("hand_")])
         elif short in ARM_RANGES:
