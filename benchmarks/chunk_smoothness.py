@@ -18,7 +18,6 @@ import argparse
 import numpy as np
 import torch
 
-from deco.baselines.act import ACTPolicy
 from deco.bench.learning import EVAL_SEED
 from deco.constants import FPS, LEFT_ARM_SLICE, OBS_STATE, RIGHT_ARM_SLICE
 from deco.runtime import PolicyRuntime
@@ -65,7 +64,7 @@ def main() -> None:
     print("|---|---:|---|---|")
     for path in args.checkpoints:
         runtime = PolicyRuntime.from_checkpoint(path, seed=0)
-        one_pass = isinstance(runtime.net, ACTPolicy)  # ACT decodes its chunk in one pass: no sampler
+        one_pass = runtime.net.one_pass  # ACT decodes its chunk in one pass: no sampler
         steps_tried = [runtime.net.num_steps, *([] if one_pass else args.sampling_steps)]
         for steps in dict.fromkeys(steps_tried):
             runtime.net.num_steps = steps

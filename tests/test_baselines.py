@@ -259,6 +259,28 @@ def test_checkpoint_serve_and_eval_round_trip(sim_demos, tmp_path, name):
     assert main([*args, "--n-videos", "0", "--out", str(report)]) == 0
     (episode,) = json.loads((report / "eval_info.json").read_text())["episodes"]
     assert episode["error"] is None and episode["steps"] == 2, episode
+    # the sampler's steps can be overridden where there is a sampler (DP's DDIM), and ACT says it has none
+    override = [
+        *args,
+        "--n-videos",
+        "0",
+        "--out",
+        str(report),
+        "--sampling-steps",
+        "3",
+        "--n-action-steps",
+        "2",
+    ]
+    if name == "debug-act":
+        with pytest.raises(ValueError, match="one pass"):
+            load_policy(ckpt, num_steps=3)
+        with pytest.raises(SystemExit, match="one pass"):
+            main(override)
+    else:
+        assert load_policy(ckpt, num_steps=3).num_steps == 3
+        assert main(override) == 0
+        info = json.loads((report / "eval_info.json").read_text())
+        assert (info["sampling_steps"], info["n_action_steps"], info["noise_seed"]) == (3, 2, 0)
 
 
 @pytest.mark.parametrize("name", ["debug-dp", "debug-act"])
@@ -269,3 +291,12 @@ def test_baselines_bound_the_sampler_steps_like_deco(name):
     model = build_network(get_preset(name).model)
     with pytest.raises(ValueError, match="num_steps must be an integer"):
         make_policy(model, identity_stats(), num_steps=10**7)
+
+
+def test_dp_takes_at_most_its_training_timesteps_as_ddim_steps():
+    from helpers import identity_stats
+
+    cfg = dataclasses.replace(get_preset("debug-dp").model, num_train_timesteps=20)
+    assert make_policy(build_network(cfg), identity_stats(), num_steps=20).num_steps == 20
+    with pytest.raises(ValueError, match="at most the 20 training timesteps"):
+        make_policy(build_network(cfg), identity_stats(), num_steps=21)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 import deco.sim  # noqa: F401
 from deco.cli import main
 
@@ -42,3 +44,9 @@ def test_record_train_eval(tmp_path):
     assert episode["error"] is None and episode["steps"] == 4  # the trained policy ran every step
     assert episode["failure"] != "error" and (report / "summary.md").is_file()  # the task's own outcome
     assert len(list((report / "videos").glob("*.mp4"))) == 1
+    assert (info["n_action_steps"], info["sampling_steps"], info["noise_seed"]) == (None, None, 0)
+    # overrides out of range stop before any episode, with the reason
+    with pytest.raises(SystemExit, match="n_action_steps must be in"):
+        main([*args, "--n-videos", "0", "--out", str(report), "--n-action-steps", "0"])
+    with pytest.raises(SystemExit, match="num_steps must be an integer"):
+        main([*args, "--n-videos", "0", "--out", str(report), "--sampling-steps", "0"])

@@ -58,6 +58,8 @@ def check_policy_args(
 
 
 class DecoPolicy(nn.Module):
+    one_pass = False  # a sampler of `num_steps` steps makes each chunk (ACT decodes it in one pass)
+
     def __init__(
         self,
         model: DECO,
@@ -203,9 +205,15 @@ class DecoPolicy(nn.Module):
     # ---- checkpoints --------------------------------------------------------------------------------
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, *, adapter: str | Path | None = None, device: str | torch.device = "cpu"
+        cls,
+        path: str | Path,
+        *,
+        adapter: str | Path | None = None,
+        device: str | torch.device = "cpu",
+        num_steps: int | None = None,
     ) -> DecoPolicy:
-        """A policy from a checkpoint directory, optionally with a plug-in adapter directory on top."""
+        """A policy from a checkpoint directory, optionally with a plug-in adapter directory on top;
+        `num_steps` Euler steps per chunk in place of the training recipe's."""
         from deco.checkpoint import load_model, load_with_adapter
 
         model, cfg, stats = load_with_adapter(path, adapter) if adapter else load_model(path)
@@ -215,7 +223,7 @@ class DecoPolicy(nn.Module):
             stats,
             cameras=data.get("cameras", CAMERAS),
             tactile_sensors=data.get("tactile_sensors", TACTILE_SENSORS),
-            num_steps=train.get("num_steps", 5),
+            num_steps=train.get("num_steps", 5) if num_steps is None else num_steps,
             schedule=train.get("schedule", "shifted"),
         )
         policy.checkpoint_config = cfg

@@ -193,17 +193,21 @@ class PolicyRuntime:
         seed: int | None = None,
         range_tolerance: float | None = RANGE_TOLERANCE,
         backend: str = "torch",
+        num_steps: int | None = None,
     ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
         n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50. backends
         "onnxruntime", "openvino" and "openvino-bf16" run a DECO checkpoint exported to ONNX (exported into a
-        cache at the first load), or an exported folder (`deco export`), on the CPU; see deco.backends."""
+        cache at the first load), or an exported folder (`deco export`), on the CPU; see deco.backends.
+        num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backend."""
         from deco.backends import EXPORTED_BACKENDS, check_backend
         from deco.backends.runners import exported_policy
         from deco.checkpoint import read_json
 
         if check_backend(backend) in EXPORTED_BACKENDS:
+            if num_steps is not None:
+                raise ValueError("an ONNX export fixes its sampler steps: num_steps needs the torch backend")
             if torch.device(device).type != "cpu":
                 raise ValueError(f"the {backend} backend runs on the CPU, got device {str(device)!r}")
             runner, options = exported_policy(backend)
@@ -216,7 +220,7 @@ class PolicyRuntime:
                     f"{path} is an ONNX export (`deco export`): run it with backend 'onnxruntime' or "
                     "'openvino'"
                 )
-            net = load_policy(path, adapter=adapter, device=device)  # DECO, DP or ACT
+            net = load_policy(path, adapter=adapter, device=device, num_steps=num_steps)  # DECO, DP or ACT
         adapter_sha = (
             read_json(Path(adapter) / "adapter_config.json").get("adapter_sha256")
             if adapter

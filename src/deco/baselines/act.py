@@ -21,6 +21,7 @@ from deco.constants import ACTION, ACTION_IS_PAD
 
 class ACTPolicy(BaselinePolicy):
     norm_mode = "mean_std"
+    one_pass = True
 
     def __init__(self, model, stats, **kw: Any) -> None:
         kw.setdefault("num_steps", 1)

@@ -24,6 +24,7 @@ class BaselinePolicy(nn.Module):
     """Network + normaliser + inputs. Subclasses add compute_loss / predict_action_chunk."""
 
     norm_mode = "mean_std"  # how state and actions are scaled (deco.data.normalize.Normalizer)
+    one_pass = False  # ACT decodes a chunk in one forward pass: no sampler steps
 
     def __init__(
         self,
@@ -116,9 +117,15 @@ class BaselinePolicy(nn.Module):
     # ---- checkpoints --------------------------------------------------------------------------------
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, *, adapter: str | Path | None = None, device: str | torch.device = "cpu"
+        cls,
+        path: str | Path,
+        *,
+        adapter: str | Path | None = None,
+        device: str | torch.device = "cpu",
+        num_steps: int | None = None,
     ) -> BaselinePolicy:
-        """A policy from a checkpoint directory (baselines have no plug-in adapters)."""
+        """A policy from a checkpoint directory (baselines have no plug-in adapters); `num_steps` sampler
+        steps in place of the training recipe's."""
         from deco.checkpoint import CheckpointError, load_model
 
         if adapter is not None:
@@ -130,7 +137,7 @@ class BaselinePolicy(nn.Module):
             stats,
             cameras=data.get("cameras", CAMERAS),
             tactile_sensors=data.get("tactile_sensors", TACTILE_SENSORS),
-            num_steps=train.get("num_steps", 5),
+            num_steps=train.get("num_steps", 5) if num_steps is None else num_steps,
             schedule=train.get("schedule", "shifted"),
             time_sampling=train.get("time_sampling", "logit_normal"),
         )

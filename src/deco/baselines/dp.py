@@ -99,6 +99,11 @@ class DiffusionPolicy(BaselinePolicy):
                 f"DDPM training draws its steps from the flow time: time_sampling must be 'uniform' "
                 f"(as the dp presets set), got {self.time_sampling!r}"
             )
+        if self.cfg.objective == "ddpm" and self.num_steps > self.cfg.num_train_timesteps:
+            raise ValueError(
+                f"DDIM takes at most the {self.cfg.num_train_timesteps} training timesteps, got "
+                f"num_steps={self.num_steps}"
+            )
         self.register_buffer(
             "alphas_cumprod", cosine_alphas_cumprod(self.cfg.num_train_timesteps).float(), persistent=False
         )

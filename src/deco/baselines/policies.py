@@ -40,14 +40,24 @@ def make_policy(model: nn.Module, stats: Mapping[str, Any], **kw: Any) -> nn.Mod
 
 
 def load_policy(
-    path: str | Path, *, adapter: str | Path | None = None, device: str | torch.device = "cpu"
+    path: str | Path,
+    *,
+    adapter: str | Path | None = None,
+    device: str | torch.device = "cpu",
+    num_steps: int | None = None,
 ) -> nn.Module:
-    """The policy of a checkpoint directory, whatever its kind."""
+    """The policy of a checkpoint directory, whatever its kind. `num_steps` overrides the training
+    recipe's sampler steps (DECO's Euler steps, DP's DDIM steps); ACT decodes in one pass and has none."""
     from deco.checkpoint import read_checkpoint_config
     from deco.config import model_config_from_dict
 
     cfg = model_config_from_dict(read_checkpoint_config(path)["model"])
-    return policy_class(cfg).from_checkpoint(path, adapter=adapter, device=device)
+    cls = policy_class(cfg)
+    if num_steps is not None and cls.one_pass:
+        raise ValueError(
+            f"{path} is a {cls.__name__} checkpoint: it decodes a chunk in one pass, no sampler steps"
+        )
+    return cls.from_checkpoint(path, adapter=adapter, device=device, num_steps=num_steps)
 
 
 def baseline_info(preset: Any) -> dict[str, Any]:

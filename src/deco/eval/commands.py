@@ -17,13 +17,41 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--checkpoint", required=True, help="checkpoint directory (config.json, model.safetensors)"
     )
     p.add_argument("--adapter", default=None, help="tactile adapter directory to load onto the checkpoint")
-    p.add_argument("--task", required=True, help="DECO-Sim task (pick_place, lid_press)")
+    p.add_argument("--task", required=True, help="DECO-Sim task (pick_place, lid_press, plug_insert)")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=1000, help="episode k uses seed + k (demos use 0, 1, ...)")
     p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes")
     p.add_argument("--out", default=None, help="report folder (default outputs/eval/<task>)")
     p.add_argument("--n-videos", type=int, default=2, help="videos of the first episodes (0 for none)")
     p.add_argument("--max-steps", type=int, default=None, help="override the task's step limit")
+    p.add_argument(
+        "--image-size",
+        type=int,
+        nargs=2,
+        default=(240, 320),
+        metavar=("H", "W"),
+        help="camera render size (default 240 320); render at the demonstrations' size to evaluate as "
+        "`deco bench learning` does",
+    )
+    p.add_argument(
+        "--n-action-steps",
+        type=int,
+        default=None,
+        help="actions executed from each predicted chunk before replanning (default: half the chunk; "
+        "`deco bench learning` executes 4)",
+    )
+    p.add_argument(
+        "--sampling-steps",
+        type=int,
+        default=None,
+        help="sampler steps per chunk in place of the checkpoint's (DECO's Euler, DP's DDIM; torch backend)",
+    )
+    p.add_argument(
+        "--noise-seed",
+        type=int,
+        default=0,
+        help="seed of the sampler's noise, restarted every episode (as `deco bench learning` does)",
+    )
     p.add_argument(
         "--backend",
         default="torch",
@@ -36,7 +64,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def checkpoint_policy(
-    checkpoint: str, adapter: str | None, threads: int, env: object, backend: str = "torch"
+    checkpoint: str,
+    adapter: str | None,
+    threads: int,
+    env: object,
+    backend: str = "torch",
+    *,
+    n_action_steps: int | None = None,
+    num_steps: int | None = None,
+    seed: int | None = 0,
 ):
     """Build the policy in a worker (module level, so that worker processes can unpickle it)."""
     import torch
@@ -44,7 +80,15 @@ def checkpoint_policy(
     from deco.runtime import PolicyRuntime
 
     torch.set_num_threads(threads)
-    return PolicyRuntime.from_checkpoint(checkpoint, adapter=adapter, device="cpu", backend=backend)
+    return PolicyRuntime.from_checkpoint(
+        checkpoint,
+        adapter=adapter,
+        device="cpu",
+        backend=backend,
+        n_action_steps=n_action_steps,
+        num_steps=num_steps,
+        seed=seed,
+    )
 
 
 def untrained_task_warning(checkpoint: str | Path, adapter: str | Path | None, task: str) -> str | None:
@@ -100,7 +144,21 @@ def _eval(args: argparse.Namespace) -> int:
             checkpoint, adapter = str(exported_folder(checkpoint, adapter=adapter)), None
         except MissingBackendError as err:
             raise SystemExit(f"deco eval: {err}") from None
-    factory = functools.partial(checkpoint_policy, checkpoint, adapter, threads, backend=args.backend)
+    factory = functools.partial(
+        checkpoint_policy,
+        checkpoint,
+        adapter,
+        threads,
+        backend=args.backend,
+        n_action_steps=args.n_action_steps,
+        num_steps=args.sampling_steps,
+        seed=args.noise_seed,
+    )
+    try:  # check the overrides here, once, not in every worker after the episodes began
+        if args.n_action_steps is not None or args.sampling_steps is not None:
+            factory(None)
+    except ValueError as err:
+        raise SystemExit(f"deco eval: {err}") from None
     results = run_episodes(
         factory,
         args.task,
@@ -110,12 +168,17 @@ def _eval(args: argparse.Namespace) -> int:
         video_dir=out / "videos" if args.n_videos > 0 else None,
         n_videos=args.n_videos,
         max_steps=args.max_steps,
+        image_size=tuple(args.image_size),
     )
     extra = {
         "checkpoint": str(args.checkpoint),
         "adapter": args.adapter,
         "backend": args.backend,
         "seed": args.seed,
+        "n_action_steps": args.n_action_steps,
+        "sampling_steps": args.sampling_steps,
+        "noise_seed": args.noise_seed,
+        "image_size": list(args.image_size),
         "workers": args.workers,
         "warnings": [] if warning is None else [warning],
     }
