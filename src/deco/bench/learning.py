@@ -127,13 +127,6 @@ def select_cells(recipe: Recipe, patterns: list[str] | None) -> list[str]:
     return [c for c in every if c in chosen]
 
 
-def bench_policy(checkpoint: str, adapter: str | None, n_action_steps: int, env: object):
-    """A learned policy for the rollout harness (module level: worker processes unpickle it)."""
-    from deco.runtime import PolicyRuntime
-
-    return PolicyRuntime.from_checkpoint(checkpoint, adapter=adapter, n_action_steps=n_action_steps, seed=0)
-
-
 class LearningBenchmark:
     def __init__(self, out: str | Path, recipe: Recipe, log=print) -> None:
         self.out = Path(out)
@@ -291,12 +284,14 @@ class LearningBenchmark:
 
     def evaluate(self, name: str, task: str) -> dict:
         from deco.eval.report import summarize, write_report
-        from deco.eval.rollout import run_episodes
+        from deco.eval.rollout import checkpoint_policy, run_episodes
 
         trained = self.result(f"train:{name}")
         base = trained["base_checkpoint"] or trained["checkpoint"]
         adapter = trained["adapter"]
-        factory = functools.partial(bench_policy, base, adapter, self.recipe.n_action_steps)
+        factory = functools.partial(
+            checkpoint_policy, base, adapter, n_action_steps=self.recipe.n_action_steps
+        )
         out = self.eval_dir(name, task)
         results = run_episodes(
             factory,

@@ -63,34 +63,6 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_eval)
 
 
-def checkpoint_policy(
-    checkpoint: str,
-    adapter: str | None,
-    threads: int,
-    env: object,
-    backend: str = "torch",
-    *,
-    n_action_steps: int | None = None,
-    num_steps: int | None = None,
-    seed: int | None = 0,
-):
-    """Build the policy in a worker (module level, so that worker processes can unpickle it)."""
-    import torch
-
-    from deco.runtime import PolicyRuntime
-
-    torch.set_num_threads(threads)
-    return PolicyRuntime.from_checkpoint(
-        checkpoint,
-        adapter=adapter,
-        device="cpu",
-        backend=backend,
-        n_action_steps=n_action_steps,
-        num_steps=num_steps,
-        seed=seed,
-    )
-
-
 def untrained_task_warning(checkpoint: str | Path, adapter: str | Path | None, task: str) -> str | None:
     """A warning when DECO-Sim `task`'s task index is not among those the checkpoint was trained on.
 
@@ -124,7 +96,7 @@ def untrained_task_warning(checkpoint: str | Path, adapter: str | Path | None, t
 
 def _eval(args: argparse.Namespace) -> int:
     from deco.eval.report import summarize, write_report
-    from deco.eval.rollout import run_episodes
+    from deco.eval.rollout import checkpoint_policy, run_episodes
 
     if not Path(args.checkpoint).is_dir():
         raise SystemExit(f"deco eval: checkpoint {args.checkpoint} is not a directory")
@@ -148,7 +120,7 @@ def _eval(args: argparse.Namespace) -> int:
         checkpoint_policy,
         checkpoint,
         adapter,
-        threads,
+        threads=threads,
         backend=args.backend,
         n_action_steps=args.n_action_steps,
         num_steps=args.sampling_steps,

@@ -70,6 +70,37 @@ def expert_factory(env: Any) -> PolicyLike:
     return make_expert(env)
 
 
+def checkpoint_policy(
+    checkpoint: str,
+    adapter: str | None,
+    env: object,
+    *,
+    threads: int | None = None,
+    backend: str = "torch",
+    n_action_steps: int | None = None,
+    num_steps: int | None = None,
+    seed: int | None = 0,
+) -> PolicyLike:
+    """A checkpoint's PolicyRuntime as a policy (picklable as a `functools.partial` of the arguments before
+    `env`): `threads` torch threads in this process (None leaves them), the rest as
+    `PolicyRuntime.from_checkpoint`'s."""
+    import torch
+
+    from deco.runtime import PolicyRuntime
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+    return PolicyRuntime.from_checkpoint(
+        checkpoint,
+        adapter=adapter,
+        device="cpu",
+        backend=backend,
+        n_action_steps=n_action_steps,
+        num_steps=num_steps,
+        seed=seed,
+    )
+
+
 def run_episodes(
     policy_factory: PolicyFactory,
     task: str,
