@@ -7,7 +7,9 @@
 Random weights (no download); the same numerics as a trained model. What init zeroes (the action head,
 the adapters' up-projections, the tactile values) is randomised too, so that every action depends on every
 part of the network and the max action difference between backends measures all of it. fp32 on the CPU;
-on CUDA fp32 and bf16 autocast. Backends (CPU, DECO presets): eager torch, and on the policy exported with
+on CUDA fp32 and bf16 autocast. torch-compile (DECO presets, every device) is the policy with its sampler
+compiled by torch.compile (deco.backends.compiled; its compilation time printed). Backends (CPU, DECO
+presets): eager torch, and on the policy exported with
 `deco.backends.onnx_export` (the export's time printed once per preset) onnxruntime, openvino (fp32) and
 openvino-bf16 (in a second process: OpenVINO runs one precision per process); each backend line gives the
 max |action - eager fp32 action| over the timed chunks for the same noise, and its speed-up.
@@ -16,6 +18,7 @@ max |action - eager fp32 action| over the timed chunks for the same noise, and i
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib.util
 import statistics
 import subprocess
@@ -27,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from deco.backends import BACKENDS
+from deco.backends import BACKENDS, EXPORTED_BACKENDS
 from deco.baselines.policies import build_network, make_policy
 from deco.config import get_preset
 
@@ -78,6 +81,7 @@ def default_backends() -> list[str]:
         ["torch"]
         + (["onnxruntime"] if have("onnxruntime") else [])
         + (["openvino", "openvino-bf16"] if have("openvino") else [])
+        + ["torch-compile"]
     )
 
 
@@ -120,7 +124,6 @@ def export_onnx(policy: torch.nn.Module, folder: Path) -> float:
 
 def load_exported(folder: Path, backends: list[str]) -> dict[str, object]:
     """Each exported backend of `backends` on the export in `folder`, labelled by precision and name."""
-    from deco.backends import EXPORTED_BACKENDS
     from deco.backends.runners import exported_policy
 
     out = {}
@@ -143,7 +146,8 @@ def main() -> None:
         nargs="+",
         choices=BACKENDS,
         default=default_backends(),
-        help="CPU backends to time (default: torch, and onnxruntime, openvino, openvino-bf16 when installed)",
+        help="backends to time (default: torch, onnxruntime, openvino, openvino-bf16 when installed, and "
+        "torch-compile)",
     )
     args = ap.parse_args()
     # OpenVINO runs one precision per process (deco.backends.openvino_policy): asked for both, this process
@@ -165,7 +169,7 @@ def main() -> None:
             wake(policy)
             policy = policy.to(device).eval()
             exported, tmp = {}, None
-            wanted = [b for b in backends if b != "torch"]
+            wanted = [b for b in backends if b in EXPORTED_BACKENDS]
             if wanted and device.type == "cpu" and cfg.policy == "deco":
                 tmp = tempfile.TemporaryDirectory(prefix="deco-onnx-")
                 secs = export_onnx(policy, Path(tmp.name) / name)
@@ -174,6 +178,16 @@ def main() -> None:
                 print(
                     f"{label:>10s} {name:14s} exported to ONNX in {secs:.1f} s, loaded on "
                     f"{', '.join(wanted)} in {time.perf_counter() - t0:.1f} s"
+                )
+            compiled = None
+            if "torch-compile" in backends and cfg.policy == "deco":
+                from deco.backends.compiled import compile_sampler
+
+                t0 = time.perf_counter()
+                compiled = compile_sampler(copy.deepcopy(policy))
+                print(
+                    f"{label:>10s} {name:14s} compiled by torch.compile in {time.perf_counter() - t0:.1f} s "
+                    "(batch 1; another batch size compiles in its warm-up chunks)"
                 )
             for b in args.batches:
                 batch = batch_for(cfg, b)
@@ -194,6 +208,13 @@ def main() -> None:
                     ms, chunks = time_chunks(runner, batch, args.repeats, torch.device("cpu"), False)
                     print(
                         f"{label:>10s} {name:14s} batch {b:2d} {what:16s}: {ms:8.1f} ms per chunk "
+                        f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}, "
+                        f"{eager_ms / ms:.2f}x eager"
+                    )
+                if compiled is not None:
+                    ms, chunks = time_chunks(compiled, batch, args.repeats, device, False)
+                    print(
+                        f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch-compile':16s}: {ms:8.1f} ms per chunk "
                         f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}, "
                         f"{eager_ms / ms:.2f}x eager"
                     )

@@ -8,6 +8,10 @@ batches from a DataLoader over a synthetic DECO-50-layout dataset written to a t
 JPEGs letterboxed to the preset's image size). Each precision (`--precisions`, TrainConfig.precision:
 fp32, or bf16 autocast, which pays on CUDA and on CPUs with AMX) starts from the same weights, and the
 last timed step's loss on the same batch and noise is printed beside fp32's: the drift bf16 brings.
+With `--compile` each precision runs again with the network compiled by torch.compile (TrainConfig.compile),
+its compilation timed apart (the warm-up steps) and its loss printed beside eager fp32's.
+
+    python benchmarks/train_throughput.py --preset sim-small --batch 16 --steps 5 --compile
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--precisions", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"])
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    ap.add_argument("--compile", action="store_true", help="also time the torch.compile'd network")
     args = ap.parse_args()
     device = torch.device(args.device)
     preset = get_preset(args.preset)
@@ -76,24 +81,32 @@ def main() -> None:
         fixed = {k: v.to(device) for k, v in next(iter(loader)).items()}
         sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
         last_loss: dict[str, float] = {}
-        for precision in args.precisions:
+        variants = [(p, False) for p in args.precisions] + [
+            (p, True) for p in args.precisions if args.compile
+        ]
+        for precision, compiled in variants:
             torch.manual_seed(0)
             model = DECO(cfg)
             mark_trainable(model, "scratch" if preset.train.stage == "plugin" else preset.train.stage)
             policy = DecoPolicy(model, stats).to(device).train()
             opt = make_optimizer([p for p in policy.parameters() if p.requires_grad], preset.train)
+            if compiled:
+                model.compile()
             step = step_fn(policy, opt, device, precision)
             torch.manual_seed(1)  # the same flow times and noise for every precision
+            t0 = time.perf_counter()
             for _ in range(2):
                 step(fixed)
             sync()
+            warmup_s = time.perf_counter() - t0
+            name = f"{precision}, compiled" if compiled else precision
             times = []
             for _ in range(args.steps):
                 t0 = time.perf_counter()
                 loss = step(fixed).item()
                 times.append(time.perf_counter() - t0)
             # At step 0 the zero-initialised output layer makes the loss blind to precision: compare later.
-            last_loss[precision] = loss
+            last_loss[name] = loss
             model_only = args.batch / statistics.median(times)
             it = iter(loader)
             t0, n = time.perf_counter(), 0
@@ -107,14 +120,16 @@ def main() -> None:
                 n += 1
             with_data = args.batch * n / (time.perf_counter() - t0)
             drift = ""
-            if precision != "fp32" and "fp32" in last_loss:
-                rel = abs(last_loss[precision] - last_loss["fp32"]) / abs(last_loss["fp32"])
+            if name != "fp32" and "fp32" in last_loss:
+                rel = abs(last_loss[name] - last_loss["fp32"]) / abs(last_loss["fp32"])
                 drift = (
-                    f", loss at step {args.steps + 1} {last_loss[precision]:.5f} against fp32's "
+                    f", loss at step {args.steps + 1} {last_loss[name]:.5f} against fp32's "
                     f"{last_loss['fp32']:.5f} ({rel:.1e})"
                 )
+            if compiled:
+                drift += f"; compilation and 2 warm-up steps {warmup_s:.0f} s"
             print(
-                f"{args.preset} batch {args.batch} {precision} on {label}: model only {model_only:.2f} samples/s, "
+                f"{args.preset} batch {args.batch} {name} on {label}: model only {model_only:.2f} samples/s, "
                 f"with data ({args.workers} workers) {with_data:.2f} samples/s{drift}",
                 flush=True,
             )

@@ -1,5 +1,5 @@
-"""The exported backends: `deco export --format onnx`, OnnxPolicy (ONNX Runtime), OpenVinoPolicy and
-PolicyRuntime(backend=...)."""
+"""The inference backends other than eager torch: `deco export --format onnx`, OnnxPolicy (ONNX Runtime),
+OpenVinoPolicy, the torch-compile sampler and PolicyRuntime(backend=...)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from deco.model.deco import DECO
 from deco.observation import observation_features
 from deco.policy import DecoPolicy
 from deco.runtime import PolicyRuntime
-from helpers import varied_stats, wake
+from helpers import identity_stats, varied_stats, wake
 
 TOLERANCE = 1e-4  # max abs action difference to eager fp32 PyTorch for the same noise
 # Each exported runtime, as a class and options: both fp32, so both held to TOLERANCE.
@@ -352,3 +352,31 @@ def test_a_damaged_export_description_is_refused_with_what_is_wrong(exports, tmp
     (folder / VELOCITY_FILE).unlink()
     with pytest.raises(CheckpointError, match="no velocity.onnx"):
         OnnxPolicy(folder)
+
+
+def test_torch_compile_backend_is_compiled_at_load_and_matches_eager(checkpoints):
+    from torch._dynamo.utils import counters
+
+    from deco.backends.compiled import compile_sampler
+    from deco.baselines.policies import build_network, make_policy
+
+    ckpt, adapter = checkpoints["debug-p"]
+    eager = DecoPolicy.from_checkpoint(ckpt, adapter=adapter)
+    runtime = PolicyRuntime.from_checkpoint(ckpt, adapter, backend="torch-compile")
+    net = runtime.net
+    assert isinstance(net, DecoPolicy) and net.compiled_sampler is not None
+    graphs = counters["stats"]["unique_graphs"]
+    assert graphs >= 1  # the load compiled the sampler
+    batch = _batch(eager, 1, seed=3)
+    noise = torch.randn(1, eager.cfg.chunk_size, eager.cfg.action_dim)
+    with torch.inference_mode():
+        want = eager.predict_action_chunk(batch, noise=noise)
+    got = torch.from_numpy(runtime.predict_batch([batch], noise))
+    assert counters["stats"]["unique_graphs"] == graphs  # the first real chunk paid no compilation
+    assert (got - want).abs().max() < TOLERANCE
+    assert (want - eager.normalizer.unnormalize_action(noise)).abs().max() > 0.1  # not vacuous
+    touched = dict(batch, **{tactile_key(s): torch.zeros(1, 1062) for s in eager.tactile_sensors})
+    assert (got - torch.from_numpy(runtime.predict_batch([touched], noise))).abs().max() > 1e-3
+    dp = make_policy(build_network(get_preset("debug-dp").model), identity_stats())
+    with pytest.raises(ValueError, match="torch backend"):
+        compile_sampler(dp)

@@ -351,3 +351,28 @@ def test_bf16_autocast_trains_on_the_cpu_when_asked(dataset, tmp_path):
     assert losses and all(math.isfinite(x) for x in losses)
     with pytest.raises(ValueError, match="precision"):
         TrainConfig(precision="fp16")
+
+
+def test_compiled_training_matches_eager_training(dataset, vision_base, tmp_path):
+    # torch.compile's capture of the forward and backward (Dynamo, AOTAutograd) with the aot_eager backend:
+    # Inductor's code generation for them takes minutes on two cores (benchmarks/train_throughput.py
+    # --compile times it; test_onnx_backend compiles the sampler with Inductor). The plug-in stage on cached
+    # trunk tokens keeps the graph to the transformer and its adapter.
+    common = ["--preset", "debug-p", "--data", str(dataset), "--steps", "3", "--init-from", str(vision_base),
+              "--lr", "1e-3", "--set", "val_fraction=0", "--set", f"token_cache_dir={tmp_path / 'tokens'}", *FAST]  # fmt: skip
+    deco("train", "--out", str(tmp_path / "eager"), *common)
+    deco("train", "--out", str(tmp_path / "compiled"), *common, "--set", "compile=aot_eager")
+    assert json.loads((tmp_path / "compiled" / "config.json").read_text())["train"]["compile"] == "aot_eager"
+
+    def losses(run: Path) -> list[float]:
+        lines = (run / "metrics.jsonl").read_text().splitlines()
+        return [json.loads(line)["train/loss"] for line in lines if "train/loss" in line]
+
+    eager, compiled = losses(tmp_path / "eager"), losses(tmp_path / "compiled")
+    # the same loss at every step: steps 2 and 3 run on the weights each run's own updates made
+    assert len(eager) == len(compiled) == 3
+    assert all(abs(x - y) <= 1e-4 * abs(x) for x, y in zip(eager, compiled))
+    assert set(weights(tmp_path / "eager")) == set(weights(tmp_path / "compiled"))  # names unchanged
+    assert TrainConfig(compile=True).compile == "inductor" and TrainConfig(compile=False).compile == ""
+    r = deco("train", "--out", str(tmp_path / "bad"), *common, "--set", "compile=inductr", check=False)
+    assert r.returncode != 0 and "not a torch.compile backend" in r.stderr

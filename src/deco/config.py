@@ -155,6 +155,10 @@ class TrainConfig:
     # bf16 autocast of the forward pass (weights, optimiser and the flow's noise stay fp32): "auto" on CUDA
     # only; "bf16" on any device (on a CPU it pays only with AMX); "fp32" never
     precision: Literal["auto", "fp32", "bf16"] = "auto"
+    # torch.compile backend for the network's forward and backward, compiled in place (the weights' names
+    # unchanged): "inductor" (`--set compile=true`) pays on CUDA, and its first steps pay the compilation,
+    # minutes on a small CPU; another torch.compile backend by name ("aot_eager" to debug); "" = eager
+    compile: str = ""
     wandb: bool = False  # log to Weights & Biases too (never needed offline)
 
     def __post_init__(self) -> None:
@@ -170,6 +174,12 @@ class TrainConfig:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.precision not in ("auto", "fp32", "bf16"):
             raise ValueError(f"precision must be auto, fp32 or bf16, got {self.precision!r}")
+        if isinstance(self.compile, bool):  # --set compile=true / false
+            object.__setattr__(self, "compile", "inductor" if self.compile else "")
+        if not isinstance(self.compile, str):
+            raise ValueError(
+                f"compile must be a torch.compile backend name, true or false, got {self.compile!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ already fitted to the model's image size (see deco.data), and become float on th
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -87,6 +87,8 @@ class DecoPolicy(nn.Module):
         self.register_buffer("img_mean", torch.tensor(IMAGENET_MEAN).view(1, 1, 3, 1, 1), persistent=False)
         self.checkpoint_config: dict[str, Any] = {}
         self.register_buffer("img_std", torch.tensor(IMAGENET_STD).view(1, 1, 3, 1, 1), persistent=False)
+        # chunk_function compiled by deco.backends.compiled.compile_sampler (backend "torch-compile"), or None
+        self.compiled_sampler: Callable[..., Tensor] | None = None
 
     @property
     def cfg(self):
@@ -188,14 +190,22 @@ class DecoPolicy(nn.Module):
         context: Context | None = None,
     ) -> Tensor:
         """Normalised action chunk [B, T, A] by Euler integration from noise (t=1) to data (t=0)."""
+        if self.compiled_sampler is not None and context is None:
+            inputs = self.model_inputs(batch)
+            if noise is None:
+                b = next(v for v in inputs.values() if v is not None).shape[0]
+                noise = self._noise(b, generator)
+            return self.compiled_sampler(self.model, inputs, noise.to(self.device), self.schedule().tolist())
         ctx = context if context is not None else self.encode(batch)
-        b = ctx.img.shape[0]
         if noise is None:
-            noise = make_noise(
-                (b, self.cfg.chunk_size, self.cfg.action_dim), generator=generator, device=self.device
-            )
+            noise = self._noise(ctx.img.shape[0], generator)
         return euler_sample(
             lambda x, t: self.model.velocity(ctx, x, t), noise.to(self.device), self.schedule()
+        )
+
+    def _noise(self, b: int, generator: torch.Generator | None) -> Tensor:
+        return make_noise(
+            (b, self.cfg.chunk_size, self.cfg.action_dim), generator=generator, device=self.device
         )
 
     def predict_action_chunk(self, batch: Mapping[str, Tensor], **kw: Any) -> Tensor:

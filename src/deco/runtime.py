@@ -199,8 +199,9 @@ class PolicyRuntime:
 
         n_action_steps=None replans after half the (strided) chunk: 16 of 32 for DECO-50. backends
         "onnxruntime", "openvino" and "openvino-bf16" run a DECO checkpoint exported to ONNX (exported into a
-        cache at the first load), or an exported folder (`deco export`), on the CPU; see deco.backends.
-        num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backend."""
+        cache at the first load), or an exported folder (`deco export`), on the CPU; "torch-compile" compiles
+        a DECO checkpoint's sampler with torch.compile at load, on `device`; see deco.backends.
+        num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backends."""
         from deco.backends import EXPORTED_BACKENDS, check_backend
         from deco.backends.runners import exported_policy
         from deco.checkpoint import read_json
@@ -221,6 +222,10 @@ class PolicyRuntime:
                     "'openvino'"
                 )
             net = load_policy(path, adapter=adapter, device=device, num_steps=num_steps)  # DECO, DP or ACT
+            if backend == "torch-compile":
+                from deco.backends.compiled import compile_sampler
+
+                compile_sampler(net)  # compiled now, on a zero observation: not at the first chunk
         adapter_sha = (
             read_json(Path(adapter) / "adapter_config.json").get("adapter_sha256")
             if adapter

@@ -6,6 +6,8 @@ onnxruntime   the network exported to ONNX (deco.backends.onnx_export), run by O
 openvino      the same export compiled by OpenVINO, fp32 (deco.backends.openvino_policy); needs
               `pip install openvino`
 openvino-bf16 the same in bf16 (AMX / AVX-512 BF16 CPUs): faster, not fp32-equal
+torch-compile DecoPolicy with its sampler compiled by torch.compile (deco.backends.compiled), on any device;
+              compiled at load (minutes on a small CPU)
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-BACKENDS = ("torch", "onnxruntime", "openvino", "openvino-bf16")
-EXPORTED_BACKENDS = BACKENDS[1:]  # those that run an ONNX export on the CPU
+BACKENDS = ("torch", "onnxruntime", "openvino", "openvino-bf16", "torch-compile")
+EXPORTED_BACKENDS = ("onnxruntime", "openvino", "openvino-bf16")  # those that run an ONNX export on the CPU
 
 
 class MissingBackendError(RuntimeError):

@@ -44,7 +44,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--sampling-steps",
         type=int,
         default=None,
-        help="sampler steps per chunk in place of the checkpoint's (DECO's Euler, DP's DDIM; torch backend)",
+        help="sampler steps per chunk in place of the checkpoint's (DECO's Euler, DP's DDIM; torch backends)",
     )
     p.add_argument(
         "--noise-seed",
@@ -57,8 +57,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         default="torch",
         choices=BACKENDS,
         help="inference backend: torch, or onnxruntime, openvino (fp32) or openvino-bf16 (a DECO checkpoint "
-        "is exported to ONNX once, before the episodes; or pass a `deco export` folder as --checkpoint); "
-        "default torch",
+        "is exported to ONNX once, before the episodes; or pass a `deco export` folder as --checkpoint), or "
+        "torch-compile (DECO's sampler compiled at load, in every worker: minutes on a CPU); default torch",
     )
     p.set_defaults(func=_eval)
 

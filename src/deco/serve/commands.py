@@ -36,7 +36,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         choices=BACKENDS,
         help="inference backend: torch, or onnxruntime, openvino (fp32) or openvino-bf16 (CPU; a DECO "
         "checkpoint is exported to ONNX at the first load, or pass a `deco export` folder as the "
-        "checkpoint); default torch",
+        "checkpoint), or torch-compile (DECO's sampler compiled before serving; each new batch size of "
+        "clients compiles once more); default torch",
     )
     p.add_argument(
         "--max-message-mb",

@@ -206,6 +206,13 @@ class Trainer:
         self.total_steps = spec.steps or (spec.epochs or 1) * self.batches.steps_per_epoch
         self.scheduler = make_scheduler(self.optimizer, self.total_steps, cfg)
         self.ema = EMA(self.policy, cfg.ema_decay) if cfg.ema_decay > 0 else None
+        if cfg.compile:  # after the EMA's copy, which stays eager (it only validates and exports)
+            backends = torch._dynamo.list_backends(exclude_tags=())
+            if cfg.compile not in backends:
+                raise ValueError(
+                    f"compile={cfg.compile!r} is not a torch.compile backend; choose one of {backends}"
+                )
+            self.model.compile(backend=cfg.compile)
         self.ddp = (
             DistributedDataParallel(
                 self.policy, device_ids=[w.local_rank] if w.device.type == "cuda" else None, static_graph=True
