@@ -195,26 +195,26 @@ def main() -> None:
                 eager_ms, eager = time_chunks(policy, batch, args.repeats, device, False)
                 if "torch" in backends:
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch':16s}: {eager_ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch':18s}: {eager_ms:8.1f} ms per chunk "
                         f"(median of {args.repeats})"
                     )
                 for ac in modes[1:]:  # bf16 autocast, against the same noise in eager fp32
                     ms, chunks = time_chunks(policy, batch, args.repeats, device, ac)
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} {'bf16 torch':16s}: {ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {'bf16 torch':18s}: {ms:8.1f} ms per chunk "
                         f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}"
                     )
                 for what, runner in exported.items():
                     ms, chunks = time_chunks(runner, batch, args.repeats, torch.device("cpu"), False)
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} {what:16s}: {ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {what:18s}: {ms:8.1f} ms per chunk "
                         f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}, "
                         f"{eager_ms / ms:.2f}x eager"
                     )
                 if compiled is not None:
                     ms, chunks = time_chunks(compiled, batch, args.repeats, device, False)
                     print(
-                        f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch-compile':16s}: {ms:8.1f} ms per chunk "
+                        f"{label:>10s} {name:14s} batch {b:2d} {'fp32 torch-compile':18s}: {ms:8.1f} ms per chunk "
                         f"(median of {args.repeats}), max |a - eager fp32| {max_diff(chunks, eager):.2e}, "
                         f"{eager_ms / ms:.2f}x eager"
                     )
