@@ -7,7 +7,7 @@ network regresses the velocity dx_t/dt = noise - a. Sampling integrates from t =
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import torch
@@ -76,15 +76,15 @@ def get_schedule(num_steps: int, seq_len: int, *, shift: bool = True) -> Tensor:
 def euler_sample(
     velocity_fn: Callable[[Tensor, Tensor], Tensor],
     noise: Tensor,
-    schedule: Tensor,
+    schedule: Tensor | Sequence[float],
 ) -> Tensor:
     """Explicit Euler from schedule[0] (=1, noise) to schedule[-1] (=0, data): x += (t_next - t) v(x, t).
 
     velocity_fn(x [B, T, A], t [B]) -> v [B, T, A]. Draw `noise` with an explicit torch.Generator for
-    reproducible chunks.
+    reproducible chunks. The schedule may be given as floats (the constants of a compiled sampler).
     """
     x = noise
-    ts = schedule.tolist()
+    ts = schedule.tolist() if isinstance(schedule, Tensor) else list(schedule)
     for t_cur, t_next in zip(ts[:-1], ts[1:]):
         t = torch.full((x.shape[0],), t_cur, device=x.device, dtype=torch.float32)
         x = x + (t_next - t_cur) * velocity_fn(x, t)

@@ -23,6 +23,7 @@ import torch
 from torch import Tensor
 
 from deco.constants import OBS_STATE, PAD_LAYOUTS, TASK_INDEX, image_key, tactile_key
+from deco.flow import euler_sample
 from deco.model.deco import DECO
 from deco.policy import DecoPolicy
 
@@ -32,11 +33,7 @@ def chunk_function(
 ) -> Tensor:
     """Encode, then Euler from times[0] (noise) to times[-1] (data): DecoPolicy.sample_chunk's arithmetic."""
     ctx = model.encode(**inputs)
-    x = noise
-    for t_cur, t_next in zip(times[:-1], times[1:]):
-        t = torch.full((x.shape[0],), t_cur, device=x.device, dtype=torch.float32)
-        x = x + (t_next - t_cur) * model.velocity(ctx, x, t)
-    return x
+    return euler_sample(lambda x, t: model.velocity(ctx, x, t), noise, times)
 
 
 def example_batch(policy: DecoPolicy, batch_size: int = 1) -> dict[str, Tensor]:
