@@ -22,9 +22,9 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from deco.constants import OBS_STATE, PAD_LAYOUTS, TASK_INDEX, image_key, tactile_key
 from deco.flow import euler_sample
 from deco.model.deco import DECO
+from deco.observation import observation_features
 from deco.policy import DecoPolicy
 
 
@@ -37,33 +37,22 @@ def chunk_function(
 
 
 def example_batch(policy: DecoPolicy, batch_size: int = 1) -> dict[str, Tensor]:
-    """A zero observation batch of the policy's inputs (uint8 images, state, taxels, task 0)."""
-    cfg, dev = policy.cfg, policy.device
-    h, w = cfg.image_size
-    batch = {
-        image_key(c): torch.zeros(batch_size, 3, h, w, dtype=torch.uint8, device=dev) for c in policy.cameras
-    }
-    if cfg.state_dim:
-        batch[OBS_STATE] = torch.zeros(batch_size, cfg.state_dim, device=dev)
-    if cfg.num_tasks:
-        batch[TASK_INDEX] = torch.zeros(batch_size, dtype=torch.long, device=dev)
-    if cfg.tactile in ("taxels", "coupled"):
-        k = PAD_LAYOUTS[cfg.tactile_layout].num_taxels
-        batch.update({tactile_key(s): torch.zeros(batch_size, k, device=dev) for s in policy.tactile_sensors})
-    elif cfg.tactile == "images":
-        th, tw = cfg.tactile_image_size
-        batch.update(
-            {
-                tactile_key(s): torch.zeros(batch_size, 3, th, tw, dtype=torch.uint8, device=dev)
-                for s in policy.tactile_sensors
-            }
-        )
+    """A zero observation batch of the policy's inputs (deco.observation's features, prepared as a batch:
+    images uint8 [B, 3, H, W] at their fitted size, vectors [B, n], the task index 0)."""
+    dev, batch = policy.device, {}
+    for key, f in observation_features(policy).items():
+        if f.kind == "image":
+            batch[key] = torch.zeros(batch_size, 3, *f.fitted_to, dtype=torch.uint8, device=dev)
+        elif f.kind == "vector":
+            batch[key] = torch.zeros(batch_size, f.size, device=dev)
+        else:
+            batch[key] = torch.zeros(batch_size, dtype=torch.long, device=dev)
     return batch
 
 
-def compile_sampler(policy: DecoPolicy, *, warmup: bool = True, **compile_options: Any) -> DecoPolicy:
+def compile_sampler(policy: DecoPolicy, **compile_options: Any) -> DecoPolicy:
     """Compile `policy`'s sampler in place (torch.compile of `chunk_function`, one graph per batch size)
-    and, with `warmup`, pay the compilation now on a zero observation at batch 1. Returns the policy."""
+    and pay the compilation now, on a zero observation at batch 1. Returns the policy."""
     if not isinstance(policy, DecoPolicy):
         raise ValueError(
             f"the torch-compile backend compiles DECO's sampler; a {type(policy).__name__} runs on the torch "
@@ -79,7 +68,6 @@ def compile_sampler(policy: DecoPolicy, *, warmup: bool = True, **compile_option
     with torch.inference_mode():
         policy.predict_action_chunk(batch, noise=noise)
     policy.compiled_sampler = torch.compile(chunk_function, **options)
-    if warmup:
-        with torch.inference_mode():
-            policy.predict_action_chunk(batch, noise=noise)
+    with torch.inference_mode():
+        policy.predict_action_chunk(batch, noise=noise)
     return policy
