@@ -23,7 +23,7 @@ from deco.data.synthetic import write_synthetic_deco50
 from deco.model import count_parameters, mark_trainable
 from deco.runtime import PolicyRuntime
 from deco.train.optim import make_optimizer
-from test_runtime import make_obs
+from test_runtime import assert_select_actions_match_select_action, make_obs
 
 BASELINES = ("debug-dp", "debug-dp-t", "debug-act")
 
@@ -138,6 +138,13 @@ def test_runtime_keeps_the_last_frames_for_dp(dataset, tmp_path):
         torch.equal(h, runtime.to_batch(o)[OBS_STATE]) for h, o in zip(history, obs[1:3])
     )
     assert runtime.metadata["policy"] == "dp" and runtime.metadata["obs_horizon"] == 2
+
+
+def test_batched_sessions_keep_their_own_frames_for_dp(dataset):
+    torch.manual_seed(0)
+    net = build_network(get_preset("debug-dp").model)
+    policy = make_policy(net, compute_stats(open_dataset(dataset))).eval()
+    assert_select_actions_match_select_action(PolicyRuntime(policy, seed=0, n_action_steps=2))
 
 
 # ---- learning ----------------------------------------------------------------------------------------

@@ -115,6 +115,8 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     assert (
         train["base_checkpoint"] == json.loads((out / "cells" / "train__DECO.json").read_text())["checkpoint"]
     )
+    # How the evaluation ran (episodes side by side, the default) is recorded in its cell, not in the recipe.
+    assert json.loads((out / "cells" / "eval__DECO__lid_press.json").read_text())["batch"] == 8
     # Everything is cached: a second run redoes nothing; --list says so.
     capsys.readouterr()
     assert main(args) == 0

@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import functools
 import json
+from collections import defaultdict
 
 import av
 import numpy as np
 import pytest
 
+import deco.eval.rollout as rollout
 import deco.sim  # noqa: F401
 from deco.cli import main
 from deco.eval.commands import untrained_task_warning
 from deco.eval.report import write_report
-from deco.eval.rollout import expert_factory, run_episodes
+from deco.eval.rollout import checkpoint_policy, expert_factory, run_episodes
 from deco.sim.robot import home_action
+from test_runtime import make_checkpoint
 
 
 class HoldStill:
@@ -88,6 +92,57 @@ def test_workers_give_the_same_results_as_one_process():
     assert [(r.seed, r.success, r.stage, r.steps) for r in one] == [
         (r.seed, r.success, r.stage, r.steps) for r in two
     ]
+
+
+def test_batched_episodes_are_the_episodes_one_at_a_time(tmp_path, monkeypatch):
+    """Episodes side by side (waves of 2, then 1) execute the actions they execute one at a time."""
+    executed = defaultdict(list)
+    act = rollout._Rollout.act
+
+    def spy(self, action):
+        executed[(batch, self.episode)].append(np.asarray(action))
+        act(self, action)
+
+    monkeypatch.setattr(rollout._Rollout, "act", spy)
+    factory = functools.partial(
+        checkpoint_policy, str(make_checkpoint(tmp_path / "ckpt")), None, n_action_steps=2
+    )
+    job = dict(seed=5, image_size=(48, 64), max_steps=7, n_videos=1)
+    results = {}
+    for batch in (1, 2):
+        results[batch] = run_episodes(
+            factory, "pick_place", 3, video_dir=tmp_path / f"v{batch}", batch_size=batch, **job
+        )
+    one, two = (
+        [(r.episode, r.seed, r.success, r.stage, r.failure, r.steps) for r in results[b]] for b in (1, 2)
+    )
+    assert one == two == [(k, 5 + k, False, 0, "timeout", 7) for k in range(3)]
+    for k in range(3):
+        np.testing.assert_allclose(np.stack(executed[2, k]), np.stack(executed[1, k]), rtol=1e-5, atol=1e-5)
+    assert not np.allclose(executed[1, 0], executed[1, 1])  # the episodes are not one another's copies
+    assert [r.video is not None for r in results[2]] == [True, False, False]
+
+
+def test_batched_episodes_need_policy_sessions(tmp_path):
+    with pytest.raises(ValueError, match="needs a policy with sessions"):
+        run_episodes(expert_factory, "lid_press", 2, render=False, batch_size=2)
+    with pytest.raises(ValueError, match="batch_size must be at least 1"):
+        run_episodes(expert_factory, "lid_press", 2, render=False, batch_size=0)
+    ckpt = make_checkpoint(tmp_path / "ckpt")
+    with pytest.raises(SystemExit, match="compile a graph for every batch size"):
+        main(
+            [
+                "eval",
+                "--checkpoint",
+                str(ckpt),
+                "--task",
+                "lid_press",
+                "--batch",
+                "2",
+                "--backend",
+                "torch-compile",
+            ]
+        )
 
 
 def test_bad_arguments():

@@ -10,7 +10,7 @@ from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data.transforms import letterbox, resize
 from deco.model.deco import DECO
 from deco.policy import DecoPolicy
-from deco.runtime import ObservationError, PolicyRuntime, TemporalEnsembler
+from deco.runtime import ObservationError, PolicyRuntime, TemporalEnsembler, select_actions
 from helpers import varied_stats, wake
 
 DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30, "resize": "letterbox"}
@@ -158,6 +158,34 @@ def test_sessions_share_the_network_but_not_the_action_state(ckpt):
     a = s1.select_action(obs)
     np.testing.assert_array_equal(s2.select_action(obs), a)  # s1's queue and stream did not touch s2's
     assert len(s1._queue) == len(s2._queue) == s1.n_action_steps - 1
+
+
+def assert_select_actions_match_select_action(policy: PolicyRuntime, steps: int = 7) -> None:
+    """select_actions on 3 sessions, the third a step behind the others (so the chunks fall due on other
+    steps and the batches differ in size), gives each session's own select_action's actions."""
+    together = [policy.session() for _ in range(3)]
+    alone = [policy.session() for _ in range(3)]
+    obs = [[make_obs(10 * k + t) for t in range(steps)] for k in range(3)]
+    for t in range(steps):
+        live = [k for k in range(3) if t >= (k == 2)]
+        got = select_actions([together[k] for k in live], [obs[k][t - (k == 2)] for k in live])
+        for k, action in zip(live, got):
+            want = alone[k].select_action(obs[k][t - (k == 2)])
+            np.testing.assert_allclose(action, want, rtol=1e-5, atol=1e-5, err_msg=f"session {k}, step {t}")
+
+
+@pytest.mark.parametrize("queue", [{"n_action_steps": 3}, {"temporal_ensemble_coeff": 0.1}])
+def test_select_actions_batches_sessions_as_their_own_select_action(ckpt, queue):
+    assert_select_actions_match_select_action(PolicyRuntime.from_checkpoint(ckpt, seed=0, **queue))
+
+
+def test_select_actions_refuses_what_cannot_share_a_forward(ckpt):
+    one, other = PolicyRuntime.from_checkpoint(ckpt, seed=0), PolicyRuntime.from_checkpoint(ckpt, seed=0)
+    with pytest.raises(ValueError, match="different networks"):
+        select_actions([one, other], [make_obs(0), make_obs(1)])
+    with pytest.raises(ValueError, match="2 sessions and 1 observations"):
+        select_actions([one, one.session()], [make_obs(0)])
+    assert select_actions([], []) == []
 
 
 @pytest.mark.parametrize("stride", [1, 2])

@@ -20,14 +20,15 @@ control loop wants:
 
 The network needs only `cfg` (chunk_size, action_dim and the input fields), `normalizer.stats`,
 `cameras`, `tactile_sensors`, `checkpoint_config` and `predict_action_chunk(batch, noise=[B, T, A])`;
-`predict_batch` samples several prepared observations in one forward (the server batches clients so).
+`predict_batch` samples several prepared observations in one forward (the server batches clients so), and
+`select_actions` steps several sessions of one network at once (batched closed-loop evaluation).
 """
 
 from __future__ import annotations
 
 import copy
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -351,9 +352,7 @@ class PolicyRuntime:
     def select_action(self, obs: Mapping[str, Any]) -> np.ndarray:
         """The action (A,) to execute now. Samples a chunk when the queue is empty (or every step when
         temporal ensembling is on); otherwise the observation is not used (nor checked)."""
-        if not self.needs_chunk() and self.obs_horizon > 1:
-            self.observe(obs, prepare=False)  # the observation history sees every executed step
-        return self.take_action(self.predict_action_chunk(obs) if self.needs_chunk() else None)
+        return select_actions([self], [obs])[0]
 
     def needs_chunk(self) -> bool:
         """Whether the next `select_action` samples a chunk (queue empty, or ensembling)."""
@@ -408,6 +407,36 @@ class PolicyRuntime:
             "action_stride": self.action_stride,
             "temporal_ensemble_coeff": self.temporal_ensemble_coeff,
         }
+
+
+def select_actions(
+    sessions: Sequence[PolicyRuntime], observations: Sequence[Mapping[str, Any]]
+) -> list[np.ndarray]:
+    """Each session's `select_action` for its observation, with the chunks that are due sampled in one
+    forward. The sessions share one network (`PolicyRuntime.session()`) and each keeps its own queue,
+    history and noise stream, so every action is the one that session's own `select_action` gives, to float
+    rounding (a batch sums in another order). Raises on the first bad observation or non-finite chunk; the
+    sessions' state is then undefined (reset them)."""
+    if len(sessions) != len(observations):
+        raise ValueError(f"{len(sessions)} sessions and {len(observations)} observations")
+    if not sessions:
+        return []
+    net = sessions[0].net
+    if any(s.net is not net for s in sessions):
+        raise ValueError("sessions of different networks cannot share a forward: make them with session()")
+    due = [i for i, s in enumerate(sessions) if s.needs_chunk()]
+    batches: dict[int, dict[str, torch.Tensor]] = {}
+    for i, (s, obs) in enumerate(zip(sessions, observations)):
+        if s.needs_chunk():
+            batches[i] = s.observe(obs)  # type: ignore[assignment]
+        elif s.obs_horizon > 1:
+            s.observe(obs, prepare=False)  # the observation history sees every executed step
+    chunks: dict[int, np.ndarray] = {}
+    if due:
+        noise = torch.stack([sessions[i].draw_noise() for i in due])
+        sampled = sessions[due[0]].predict_batch([batches[i] for i in due], noise)
+        chunks = {i: check_actions(chunk) for i, chunk in zip(due, sampled)}
+    return [s.take_action(chunks.get(i)) for i, s in enumerate(sessions)]
 
 
 def check_actions(chunk: np.ndarray) -> np.ndarray:

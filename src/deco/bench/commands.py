@@ -78,6 +78,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         metavar=("H", "W"),
         help="camera resolution for recording and evaluation (default 96 128)",
     )
+    p.add_argument(
+        "--eval-batch",
+        type=int,
+        default=None,
+        help="episodes an evaluation runs side by side, the chunks that are due sampled in one forward "
+        "(default 8; 1 runs them one at a time; the episodes, seeds and noise are the same)",
+    )
     p.set_defaults(func=_learning)
 
 
@@ -109,13 +116,15 @@ def make_recipe(args: argparse.Namespace):
 
 
 def _learning(args: argparse.Namespace) -> int:
-    from deco.bench.learning import Interrupted, LearningBenchmark, select_cells
+    from deco.bench.learning import EVAL_BATCH, Interrupted, LearningBenchmark, select_cells
     from deco.sim.tasks import get_task
 
     recipe = make_recipe(args)
     for t in recipe.tasks:
         get_task(t)  # a typo is an error now, not after an hour of training
-    bench = LearningBenchmark(args.out, recipe)
+    if args.eval_batch is not None and args.eval_batch < 1:
+        raise SystemExit(f"deco bench learning: --eval-batch must be at least 1, got {args.eval_batch}")
+    bench = LearningBenchmark(args.out, recipe, eval_batch=args.eval_batch or EVAL_BATCH)
     if args.list:
         for cell in select_cells(recipe, args.cells):
             print(f"{'done' if bench.result(cell) else 'todo'}  {cell}")

@@ -27,6 +27,9 @@ from pathlib import Path
 from deco import atomic
 
 EVAL_SEED = 100_000
+# Episodes an evaluation cell runs side by side (deco.eval.rollout's batch_size): how it computes, not what
+# it measures, so it is not part of the recipe; each cell records its own.
+EVAL_BATCH = 8
 TASKS = ("pick_place", "lid_press", "plug_insert")
 
 
@@ -128,9 +131,12 @@ def select_cells(recipe: Recipe, patterns: list[str] | None) -> list[str]:
 
 
 class LearningBenchmark:
-    def __init__(self, out: str | Path, recipe: Recipe, log=print) -> None:
+    def __init__(self, out: str | Path, recipe: Recipe, log=print, eval_batch: int = EVAL_BATCH) -> None:
+        if eval_batch < 1:
+            raise ValueError(f"eval_batch must be at least 1, got {eval_batch}")
         self.out = Path(out)
         self.recipe = recipe
+        self.eval_batch = eval_batch
         self.log = log
         self.specs = {p.name: p for p in recipe.policies}
 
@@ -301,10 +307,13 @@ class LearningBenchmark:
             video_dir=out / "videos",
             n_videos=1,
             image_size=self.recipe.image_size,
+            batch_size=self.eval_batch,
         )
-        write_report(results, out, task=task, extra={"policy": name, "checkpoint": base, "adapter": adapter})
+        extra = {"policy": name, "checkpoint": base, "adapter": adapter, "batch": self.eval_batch}
+        write_report(results, out, task=task, extra=extra)
         summary = {k: v for k, v in summarize(results, task).items() if k != "table"}
-        return {"line": f"{summary['successes']}/{summary['episodes']} successes", **summary}
+        line = f"{summary['successes']}/{summary['episodes']} successes"
+        return {"line": line, **summary, "batch": self.eval_batch}
 
     # ---- results -----------------------------------------------------------------------------------
     def write_results(self) -> dict:

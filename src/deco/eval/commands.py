@@ -21,6 +21,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=1000, help="episode k uses seed + k (demos use 0, 1, ...)")
     p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes")
+    p.add_argument(
+        "--batch",
+        type=int,
+        default=1,
+        help="episodes run side by side in each worker, the chunks that are due sampled in one forward "
+        "(default 1; 8 takes a third of the policy time of sim-small on this CPU); torch and exported backends",
+    )
     p.add_argument("--out", default=None, help="report folder (default outputs/eval/<task>)")
     p.add_argument("--n-videos", type=int, default=2, help="videos of the first episodes (0 for none)")
     p.add_argument("--max-steps", type=int, default=None, help="override the task's step limit")
@@ -104,6 +111,13 @@ def _eval(args: argparse.Namespace) -> int:
     warning = untrained_task_warning(args.checkpoint, args.adapter, args.task)
     if warning is not None:
         print(f"deco eval: warning: {warning}", file=sys.stderr)
+    if args.batch < 1:
+        raise SystemExit(f"deco eval: --batch must be at least 1, got {args.batch}")
+    if args.batch > 1 and args.backend == "torch-compile":
+        raise SystemExit(
+            "deco eval: --batch > 1 with torch-compile would compile a graph for every batch size the episodes "
+            "reach; use --backend torch, openvino or onnxruntime, or --batch 1"
+        )
     threads = max(1, (os.cpu_count() or 1) // max(1, args.workers))
     checkpoint, adapter = args.checkpoint, args.adapter
     if args.backend in EXPORTED_BACKENDS:  # export once here, not in every worker
@@ -141,6 +155,7 @@ def _eval(args: argparse.Namespace) -> int:
         n_videos=args.n_videos,
         max_steps=args.max_steps,
         image_size=tuple(args.image_size),
+        batch_size=args.batch,
     )
     extra = {
         "checkpoint": str(args.checkpoint),
@@ -152,6 +167,7 @@ def _eval(args: argparse.Namespace) -> int:
         "noise_seed": args.noise_seed,
         "image_size": list(args.image_size),
         "workers": args.workers,
+        "batch": args.batch,
         "warnings": [] if warning is None else [warning],
     }
     paths = write_report(results, out, task=args.task, extra=extra)

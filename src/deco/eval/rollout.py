@@ -41,7 +41,7 @@ class EpisodeResult:
     stages: tuple[str, ...]
     failure: str | None  # None on success, else "timeout", "drop" or "error"
     steps: int
-    seconds: float  # wall time of the episode, policy included
+    seconds: float  # wall time of the episode, policy included (batched: from its wave's start to its end)
     video: str | None = None
     error: str | None = None
     # Per stage, whether that stage's own condition held at some step (the simulator's "stages_reached");
@@ -113,16 +113,25 @@ def run_episodes(
     render: bool = True,
     image_size: tuple[int, int] = (240, 320),
     max_steps: int | None = None,
+    batch_size: int = 1,
 ) -> list[EpisodeResult]:
     """Run `episodes` episodes of `task`; returns one result per episode, in episode order.
 
     Videos of the first `n_videos` episodes (camera views with the tactile pads as heat maps beside
     them) go to `video_dir` when it is given, which needs `render=True`.
+
+    `batch_size` > 1 runs that many episodes of a worker side by side, each in its own environment and
+    policy session (`PolicyRuntime.session()`), and samples the chunks that are due in one forward
+    (`deco.runtime.select_actions`): the same episodes, seeds and noise as one at a time, to float rounding,
+    at a fraction of the policy's time. It needs a PolicyRuntime (a scripted expert runs one at a time),
+    and an error in a batched step fails every episode that sampled in it.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be at least 1, got {batch_size}")
     if video_dir is not None and not render:
         raise ValueError("videos need rendering: pass render=True or no video_dir")
     from deco.sim.tasks import get_task
@@ -137,6 +146,7 @@ def run_episodes(
         render=render,
         image_size=tuple(image_size),
         max_steps=max_steps,
+        batch_size=batch_size,
     )
     workers = min(workers, episodes)
     if workers == 1:
@@ -164,73 +174,141 @@ def _run_worker(
     render: bool,
     image_size: tuple[int, int],
     max_steps: int | None,
+    batch_size: int,
 ) -> list[EpisodeResult]:
+    from contextlib import ExitStack
+
+    from tqdm.auto import tqdm
+
     from deco.sim.env import DecoSimEnv
 
-    with DecoSimEnv(task, image_size=image_size, render=render, max_steps=max_steps) as env:
-        from tqdm.auto import tqdm
-
-        policy = policy_factory(env)
-        out = []
-        for k in tqdm(indices, desc=f"eval {task}", unit="episode", disable=None):  # off when not a terminal
-            want_video = video_dir is not None and k < n_videos
-            out.append(_run_episode(env, policy, k, seed + k, Path(video_dir) if want_video else None))
+    width = min(batch_size, len(indices))
+    videos = Path(video_dir) if video_dir is not None else None
+    with ExitStack() as stack:
+        envs = [
+            stack.enter_context(DecoSimEnv(task, image_size=image_size, render=render, max_steps=max_steps))
+            for _ in range(width)
+        ]
+        policy = policy_factory(envs[0])
+        if width > 1 and not callable(getattr(policy, "session", None)):
+            raise ValueError(
+                f"batch_size {batch_size} needs a policy with sessions (deco.runtime.PolicyRuntime); "
+                f"{type(policy).__name__} runs one episode at a time: use batch_size=1"
+            )
+        sessions = [policy] + [policy.session() for _ in envs[1:]]  # type: ignore[attr-defined]
+        out: list[EpisodeResult] = []
+        # tqdm's bar is off when not a terminal
+        bar = tqdm(total=len(indices), desc=f"eval {task}", unit="episode", disable=None)
+        # Waves of `width` episodes that start together, so their chunks fall due on the same steps.
+        for start in range(0, len(indices), width):
+            wave = [
+                _Rollout(env, session, k, seed + k, videos if k < n_videos else None)
+                for env, session, k in zip(envs, sessions, indices[start : start + width])
+            ]
+            while active := [r for r in wave if not r.done]:
+                if width == 1:
+                    active[0].step_alone()
+                else:
+                    _step_together(active)
+                bar.update(sum(r.done for r in active))
+            out += [r.result() for r in wave]
+        bar.close()
         return out
 
 
-def _run_episode(
-    env: Any, policy: PolicyLike, episode: int, seed: int, video_dir: Path | None
-) -> EpisodeResult:
-    from deco.eval.video import compose_frame
+class _Rollout:
+    """One episode in progress: its environment, policy (session), latest observation, and video frames."""
 
-    t0 = time.perf_counter()
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    # A policy that declares its input features (deco's Policy does) is shown only those: the simulator
-    # always produces touch, and a vision-only policy rightly refuses keys it was not trained on.
-    features = getattr(policy, "features", None)
-    keep = set(features) if isinstance(features, Mapping) else None
-    title = f"{env.task.name}   episode {episode}, seed {seed}"
-    frames = [compose_frame(obs, info, title=title)] if video_dir is not None else None
-    error = None
-    while True:
+    def __init__(self, env: Any, policy: PolicyLike, episode: int, seed: int, video_dir: Path | None) -> None:
+        from deco.eval.video import compose_frame
+
+        self.compose_frame = compose_frame
+        self.t0 = time.perf_counter()
+        self.env, self.policy, self.episode, self.seed, self.video_dir = env, policy, episode, seed, video_dir
+        self.obs, self.info = env.reset(seed=seed)
+        policy.reset()
+        # A policy that declares its input features (deco's PolicyRuntime does) is shown only those: the
+        # simulator always produces touch, and a vision-only policy rightly refuses keys it was not trained on.
+        features = getattr(policy, "features", None)
+        self.keep = set(features) if isinstance(features, Mapping) else None
+        self.title = f"{env.task.name}   episode {episode}, seed {seed}"
+        first = compose_frame(self.obs, self.info, title=self.title) if video_dir is not None else None
+        self.frames = None if first is None else [first]
+        self.error: str | None = None
+        self.done = False
+
+    def observation(self) -> dict:
+        obs = self.obs
+        return obs if self.keep is None else {k: v for k, v in obs.items() if k in self.keep}
+
+    def act(self, action: Any) -> None:
+        """Execute one action (the episode ends on termination, truncation or an error)."""
         try:
-            seen = obs if keep is None else {k: v for k, v in obs.items() if k in keep}
-            action = np.asarray(policy.select_action(seen), dtype=np.float64)
-            obs, _, terminated, truncated, info = env.step(action)
-        except Exception as e:  # a failing policy is a failed episode, reported, not a crashed evaluation
-            log.exception("episode %d (seed %d): policy or environment failed", episode, seed)
-            error = f"{type(e).__name__}: {e}"
-            break
-        if frames is not None:
-            frames.append(compose_frame(obs, info, title=title))
-        if terminated or truncated:
-            break
-    video = None
-    if frames is not None:
-        from deco.sim.video import write_video
+            action = np.asarray(action, dtype=np.float64)
+            self.obs, _, terminated, truncated, self.info = self.env.step(action)
+        except Exception as e:
+            self.fail(e)
+            return
+        if self.frames is not None:
+            self.frames.append(self.compose_frame(self.obs, self.info, title=self.title))
+        self.done = bool(terminated or truncated)
 
-        status = "success" if info["success"] and error is None else "fail"
-        video = str(write_video(video_dir / f"episode_{episode:03d}_seed{seed}_{status}.mp4", frames))
-    success = bool(info["success"]) and error is None
-    failure = "error" if error is not None else None if success else (info.get("failure") or "timeout")
-    reached = info.get("stages_reached")
-    if reached is not None and len(reached) != len(info["stages"]):
-        raise ValueError(
-            f"the simulator's stages_reached has {len(reached)} entries for the {len(info['stages'])} stages "
-            f"{list(info['stages'])}"
+    def step_alone(self) -> None:
+        try:
+            action = self.policy.select_action(self.observation())
+        except Exception as e:  # a failing policy is a failed episode, reported, not a crashed evaluation
+            self.fail(e)
+            return
+        self.act(action)
+
+    def fail(self, e: Exception) -> None:
+        log.error("episode %d (seed %d): policy or environment failed", self.episode, self.seed, exc_info=e)
+        self.error = f"{type(e).__name__}: {e}"
+        self.done = True
+
+    def result(self) -> EpisodeResult:
+        env, info, error = self.env, self.info, self.error
+        video = None
+        if self.frames is not None and self.video_dir is not None:
+            from deco.sim.video import write_video
+
+            status = "success" if info["success"] and error is None else "fail"
+            name = f"episode_{self.episode:03d}_seed{self.seed}_{status}.mp4"
+            video = str(write_video(self.video_dir / name, self.frames))
+        success = bool(info["success"]) and error is None
+        failure = "error" if error is not None else None if success else (info.get("failure") or "timeout")
+        reached = info.get("stages_reached")
+        if reached is not None and len(reached) != len(info["stages"]):
+            raise ValueError(
+                f"the simulator's stages_reached has {len(reached)} entries for the {len(info['stages'])} "
+                f"stages {list(info['stages'])}"
+            )
+        return EpisodeResult(
+            episode=self.episode,
+            seed=self.seed,
+            success=success,
+            stage=int(info["stage"]),
+            stages=tuple(info["stages"]),
+            failure=failure,
+            steps=int(env.steps),
+            seconds=time.perf_counter() - self.t0,
+            video=video,
+            error=error,
+            stages_reached=None if reached is None else tuple(bool(x) for x in reached),
+            rate_limited_steps=int(info.get("rate_limited_steps", 0)),
         )
-    return EpisodeResult(
-        episode=episode,
-        seed=seed,
-        success=success,
-        stage=int(info["stage"]),
-        stages=tuple(info["stages"]),
-        failure=failure,
-        steps=int(env.steps),
-        seconds=time.perf_counter() - t0,
-        video=video,
-        error=error,
-        stages_reached=None if reached is None else tuple(bool(x) for x in reached),
-        rate_limited_steps=int(info.get("rate_limited_steps", 0)),
-    )
+
+
+def _step_together(rollouts: list[_Rollout]) -> None:
+    """One step of several episodes whose policies are sessions of one PolicyRuntime: the chunks that
+    are due are sampled in one forward."""
+    from deco.runtime import select_actions
+
+    try:
+        actions = select_actions([r.policy for r in rollouts], [r.observation() for r in rollouts])  # type: ignore[misc]
+    except Exception as e:  # every episode of the step fails: which one's input broke it is not known
+        for r in rollouts:
+            r.fail(e)
+        return
+    for r, action in zip(rollouts, actions):
+        r.act(action)
