@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -24,36 +25,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import deco.eval.rollout as rollout
-import deco.sim  # noqa: F401  (selects MUJOCO_GL=egl before mujoco is imported)
-from deco.baselines.policies import build_network
-from deco.checkpoint import save_checkpoint
-from deco.config import get_preset
-from deco.constants import CAMERAS, TACTILE_SENSORS
-from deco.eval.rollout import checkpoint_policy, run_episodes
-
-
-def random_checkpoint(preset: str, folder: Path) -> Path:
-    """The preset's network with its initial weights and plain statistics (the sim's ranges)."""
-    cfg = get_preset(preset).model
-    torch.manual_seed(0)
-    net = build_network(cfg)
-
-    def plain(n: int) -> dict:
-        return {"mean": [0.0] * n, "std": [1.0] * n, "min": [-3.2] * n, "max": [3.2] * n}
-
-    stats = {"observation.state": plain(cfg.state_dim), "action": plain(cfg.action_dim)}
-    for side in TACTILE_SENSORS:
-        stats[f"observation.tactile.{side}"] = {"max": 4095.0}
-    data = {"cameras": list(CAMERAS), "tactile_sensors": list(TACTILE_SENSORS), "fps": 30}
-    return save_checkpoint(folder / preset, net, stats=stats, preset=preset, data=data)
+sys.path.insert(0, str(Path(__file__).parent))
+import deco.eval.rollout as rollout  # noqa: E402
+import deco.sim  # noqa: E402, F401  (selects MUJOCO_GL=egl before mujoco is imported)
+from deco.eval.rollout import checkpoint_policy, run_episodes  # noqa: E402
+from serve_latency import write_checkpoint  # noqa: E402  (a DECO preset's network, random weights)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", default=None, help="a trained checkpoint (default: random weights)")
     parser.add_argument("--adapter", default=None)
-    parser.add_argument("--preset", default="sim-small", help="network of the random-weight policy")
+    parser.add_argument("--preset", default="sim-small", help="DECO preset of the random-weight policy")
     parser.add_argument("--task", default="plug_insert")
     parser.add_argument("--episodes", type=int, default=16)
     parser.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's)")
@@ -68,7 +51,7 @@ def main() -> None:
     max_steps = args.max_steps if args.max_steps is not None or args.checkpoint else 60
 
     with tempfile.TemporaryDirectory() as tmp:
-        ckpt = args.checkpoint or str(random_checkpoint(args.preset, Path(tmp)))
+        ckpt = args.checkpoint or str(write_checkpoint(args.preset, Path(tmp) / args.preset))
         factory = functools.partial(
             checkpoint_policy, ckpt, args.adapter, n_action_steps=args.n_action_steps, seed=0
         )

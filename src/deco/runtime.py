@@ -424,18 +424,17 @@ def select_actions(
     net = sessions[0].net
     if any(s.net is not net for s in sessions):
         raise ValueError("sessions of different networks cannot share a forward: make them with session()")
-    due = [i for i, s in enumerate(sessions) if s.needs_chunk()]
-    batches: dict[int, dict[str, torch.Tensor]] = {}
+    batches: dict[int, dict[str, torch.Tensor]] = {}  # of the sessions whose chunk is due
     for i, (s, obs) in enumerate(zip(sessions, observations)):
         if s.needs_chunk():
             batches[i] = s.observe(obs)  # type: ignore[assignment]
         elif s.obs_horizon > 1:
             s.observe(obs, prepare=False)  # the observation history sees every executed step
     chunks: dict[int, np.ndarray] = {}
-    if due:
-        noise = torch.stack([sessions[i].draw_noise() for i in due])
-        sampled = sessions[due[0]].predict_batch([batches[i] for i in due], noise)
-        chunks = {i: check_actions(chunk) for i, chunk in zip(due, sampled)}
+    if batches:
+        noise = torch.stack([sessions[i].draw_noise() for i in batches])
+        sampled = sessions[0].predict_batch(list(batches.values()), noise)  # one network: any session
+        chunks = {i: check_actions(chunk) for i, chunk in zip(batches, sampled)}
     return [s.take_action(chunks.get(i)) for i, s in enumerate(sessions)]
 
 

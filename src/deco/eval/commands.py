@@ -26,7 +26,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=1,
         help="episodes run side by side in each worker, the chunks that are due sampled in one forward "
-        "(default 1; 8 takes a third of the policy time of sim-small on this CPU); torch and exported backends",
+        "(default 1; benchmarks/eval_throughput.py times it); torch and the exported backends",
     )
     p.add_argument("--out", default=None, help="report folder (default outputs/eval/<task>)")
     p.add_argument("--n-videos", type=int, default=2, help="videos of the first episodes (0 for none)")

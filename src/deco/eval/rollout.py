@@ -232,8 +232,7 @@ class _Rollout:
         features = getattr(policy, "features", None)
         self.keep = set(features) if isinstance(features, Mapping) else None
         self.title = f"{env.task.name}   episode {episode}, seed {seed}"
-        first = compose_frame(self.obs, self.info, title=self.title) if video_dir is not None else None
-        self.frames = None if first is None else [first]
+        self.frames = None if video_dir is None else [compose_frame(self.obs, self.info, title=self.title)]
         self.error: str | None = None
         self.done = False
 
@@ -269,7 +268,7 @@ class _Rollout:
     def result(self) -> EpisodeResult:
         env, info, error = self.env, self.info, self.error
         video = None
-        if self.frames is not None and self.video_dir is not None:
+        if self.frames is not None:  # this episode is filmed (video_dir given)
             from deco.sim.video import write_video
 
             status = "success" if info["success"] and error is None else "fail"
