@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
+from deco.bench.commands import make_recipe, select_policies
 from deco.bench.learning import Interrupted, LearningBenchmark, PolicySpec, Recipe, select_cells
-from deco.cli import main
+from deco.cli import build_parser, main
 
 TINY = [
     "--family",
@@ -41,6 +44,24 @@ def test_cells_pull_in_what_they_need():
         select_cells(recipe, ["eval:DP:*"])
     with pytest.raises(ValueError, match="not in the recipe"):
         Recipe(policies=(PolicySpec("DECO.p", "debug-p", 1, base="DECO"),))
+
+
+def test_replicates_are_named_by_their_seed_and_train_after_their_base():
+    policies = list(Recipe().policies)
+    chosen = select_policies(policies, ["DECO.p@2", "DECO.p", "DECO", "DECO.p@1"])
+    assert [(p.name, p.seed, p.base) for p in chosen] == [
+        ("DECO", 0, None),
+        ("DECO.p", 0, "DECO"),
+        ("DECO.p@1", 1, "DECO"),
+        ("DECO.p@2", 2, "DECO"),
+    ]
+    assert chosen[3].preset == chosen[1].preset and chosen[3].steps == chosen[1].steps
+    with pytest.raises(ValueError, match="unknown policy 'DECO.x@1'"):
+        select_policies(policies, ["DECO.x@1"])
+    with pytest.raises(ValueError, match="non-negative integer"):
+        select_policies(policies, ["DECO.p@one"])
+    with pytest.raises(ValueError, match="is DECO.p itself"):
+        select_policies(policies, ["DECO.p@0"])
 
 
 def test_a_resumed_training_cell_counts_the_time_of_its_interrupted_runs(tmp_path, monkeypatch):
@@ -92,11 +113,12 @@ def test_cells_record_the_commit_their_process_started_with(tmp_path, monkeypatc
 
 def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     out = tmp_path / "bench"
-    args = ["bench", "learning", "--out", str(out), *TINY, "--policies", "DECO", "DECO.p"]
+    # DECO.p@1: a replicate of the adapter, trained with seed 1 on the same base
+    args = ["bench", "learning", "--out", str(out), *TINY, "--policies", "DECO.p@1", "DECO", "DECO.p"]
     assert main(args) == 0
     results = json.loads((out / "results.json").read_text())
+    assert [r["policy"] for r in results["rows"]] == ["DECO", "DECO.p", "DECO.p@1"]
     rows = {(r["policy"], r["task"]): r for r in results["rows"]}
-    assert set(rows) == {("DECO", "lid_press"), ("DECO.p", "lid_press")}
     for r in rows.values():
         assert r["eval"]["episodes"] == 1 and 0 <= r["eval"]["successes"] <= 1
         assert [s["name"] for s in r["eval"]["per_stage"]] == ["lid_down", "latched", "released"]
@@ -111,17 +133,34 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     for line in body:  # every evaluation reports the share of steps the simulator's joint-speed limit slowed
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert len(cells) == 9 and cells[6].endswith("%") and 0 <= float(cells[6][:-1]) <= 100
-    train = json.loads((out / "cells" / "train__DECO.p.json").read_text())
+    trained = {
+        n: json.loads((out / "cells" / f"train__{n}.json").read_text())
+        for n in ("DECO", "DECO.p", "DECO.p@1")
+    }
     assert (
-        train["base_checkpoint"] == json.loads((out / "cells" / "train__DECO.json").read_text())["checkpoint"]
+        trained["DECO.p"]["base_checkpoint"]
+        == trained["DECO.p@1"]["base_checkpoint"]
+        == trained["DECO"]["checkpoint"]
     )
+    assert [trained[n]["seed"] for n in ("DECO", "DECO.p", "DECO.p@1")] == [0, 0, 1]
+    adapters = [
+        json.loads((Path(trained[n]["adapter"]) / "adapter_config.json").read_text())
+        for n in ("DECO.p", "DECO.p@1")
+    ]
+    assert adapters[0]["adapter_sha256"] != adapters[1]["adapter_sha256"]  # the seed reached the training
     # How the evaluation ran (episodes side by side, the default) is recorded in its cell, not in the recipe.
     assert json.loads((out / "cells" / "eval__DECO__lid_press.json").read_text())["batch"] == 8
     # Everything is cached: a second run redoes nothing; --list says so.
     capsys.readouterr()
     assert main(args) == 0
-    assert capsys.readouterr().out.count("done before, kept") == 5
+    assert capsys.readouterr().out.count("done before, kept") == 7
     assert main([*args, "--list"]) == 0
     assert all(line.startswith("done") for line in capsys.readouterr().out.splitlines())
+    # A policy trained with one seed is not taken for another.
+    recipe = make_recipe(build_parser().parse_args(args))
+    reseeded = tuple(replace(p, seed=2) if p.name == "DECO.p" else p for p in recipe.policies)
+    bench = LearningBenchmark(out, replace(recipe, policies=reseeded), log=lambda *_: None)
+    with pytest.raises(ValueError, match="with seed 0, the recipe asks .* with seed 2"):
+        bench.run(["eval:DECO.p:*"])
     # Another recipe into the same folder is refused.
     assert main(["bench", "learning", "--out", str(out), *TINY[:-3], "--image-size", "48", "64"]) == 2

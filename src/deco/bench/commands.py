@@ -57,7 +57,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--list", action="store_true", help="print the recipe's cells and whether each is done")
     p.add_argument("--tasks", nargs="+", default=None, help="DECO-Sim tasks (default: all three)")
-    p.add_argument("--policies", nargs="+", default=None, help=f"subset of {list(FAMILIES['sim-small'])}")
+    p.add_argument(
+        "--policies",
+        nargs="+",
+        default=None,
+        help=f"subset of {list(FAMILIES['sim-small'])}; NAME@SEED adds a replicate of NAME trained with "
+        "training seed SEED on the same base (e.g. DECO.p@1; the others train with seed 0)",
+    )
     p.add_argument(
         "--family",
         choices=sorted(FAMILIES),
@@ -98,10 +104,7 @@ def make_recipe(args: argparse.Namespace):
     policies = list(CUDA_POLICIES if family == "paper" else recipe.policies)
     policies = [replace(p, preset=FAMILIES[family][p.name]) for p in policies]
     if args.policies:
-        unknown = sorted(set(args.policies) - {p.name for p in policies})
-        if unknown:
-            raise ValueError(f"unknown policies {unknown}; choose from {[p.name for p in policies]}")
-        policies = [p for p in policies if p.name in args.policies]
+        policies = select_policies(policies, args.policies)
     if args.steps is not None:
         policies = [replace(p, steps=max(1, args.steps // 2) if p.base else args.steps) for p in policies]
     changes = {"policies": tuple(policies)}
@@ -113,6 +116,26 @@ def make_recipe(args: argparse.Namespace):
     if args.image_size:
         changes["image_size"] = tuple(args.image_size)
     return replace(recipe, **changes)
+
+
+def select_policies(policies: list, names: list[str]) -> list:
+    """The specs `names` asks for, in the recipe's order: NAME, or NAME@SEED for a replicate of NAME with
+    training seed SEED (named so, on NAME's base), listed after NAME's other seeds."""
+    from dataclasses import replace
+
+    order = {p.name: i for i, p in enumerate(policies)}
+    chosen = {}
+    for name in names:
+        base_name, at, seed = name.partition("@")
+        if base_name not in order:
+            raise ValueError(f"unknown policy {name!r}; choose from {list(order)} (or NAME@SEED)")
+        spec = policies[order[base_name]]
+        if at and not seed.isdigit():
+            raise ValueError(f"{name!r}: a replicate is NAME@SEED with SEED a non-negative integer")
+        if at and int(seed) == spec.seed:
+            raise ValueError(f"{name!r} is {base_name} itself, which trains with seed {spec.seed}")
+        chosen[name] = replace(spec, name=name, seed=int(seed)) if at else spec
+    return sorted(chosen.values(), key=lambda p: (order[p.name.partition("@")[0]], p.seed))
 
 
 def _learning(args: argparse.Namespace) -> int:

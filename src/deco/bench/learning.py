@@ -39,6 +39,9 @@ class PolicySpec:
     preset: str  # deco.config preset
     steps: int  # optimiser steps
     base: str | None = None  # the policy whose final checkpoint this one starts from (plug-in stage)
+    # training seed (TrainConfig.seed: initialisation, data order, flow noise and validation split); a
+    # replicate is the same spec under another name and seed, on the same base
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -176,10 +179,16 @@ class LearningBenchmark:
             atomic.write_json(recipe_file, shared)
         for p in self.recipe.policies:
             done = self.result(f"train:{p.name}")
-            if done is not None and (done["preset"], done["steps"]) != (p.preset, p.steps):
+            # cells written before replicates existed were trained with seed 0
+            if done is not None and (done["preset"], done["steps"], done.get("seed", 0)) != (
+                p.preset,
+                p.steps,
+                p.seed,
+            ):
                 raise ValueError(
-                    f"{p.name} was trained in {self.out} as {done['preset']} for {done['steps']} steps, "
-                    f"the recipe asks for {p.preset} for {p.steps} steps"
+                    f"{p.name} was trained in {self.out} as {done['preset']} for {done['steps']} steps "
+                    f"with seed {done.get('seed', 0)}, the recipe asks for {p.preset} for {p.steps} steps "
+                    f"with seed {p.seed}"
                 )
         todo = select_cells(self.recipe, cells)
         version = code_version()  # the code this process runs: a checkout changed meanwhile is not it
@@ -246,6 +255,7 @@ class LearningBenchmark:
         steps = spec.steps
         train_cfg = replace(
             preset.train,
+            seed=spec.seed,
             val_every=max(steps // 4, 1),
             save_every=max(steps // 4, 1),
             # The plug-in stage trains on cached image tokens of the frozen trunk: no augmentation.
@@ -284,6 +294,7 @@ class LearningBenchmark:
             "params_total": count_parameters(trainer.model),
             "params_trainable": count_parameters(trainer.model, trainable_only=True),
             "steps": steps,
+            "seed": spec.seed,
             "steps_per_s": steps_per_s,
             "resumed": resume,
         }
