@@ -50,3 +50,8 @@ def test_record_train_eval(tmp_path):
         main([*args, "--n-videos", "0", "--out", str(report), "--n-action-steps", "0"])
     with pytest.raises(SystemExit, match="num_steps must be an integer"):
         main([*args, "--n-videos", "0", "--out", str(report), "--sampling-steps", "0"])
+    # the state clamped to the training data's range (its normalization.json has the min and max)
+    clamped = tmp_path / "eval_clamped"
+    assert main([*args, "--max-steps", "4", "--n-videos", "0", "--out", str(clamped), "--clamp-state"]) == 0
+    info = json.loads((clamped / "eval_info.json").read_text())
+    assert info["clamp_state"] is True and info["episodes"][0]["steps"] == 4

@@ -112,6 +112,33 @@ def test_actions_depend_on_every_input(ckpt):
         assert np.abs(policy.predict_action_chunk({**obs, key: value}, noise=noise) - base).max() > 1e-4, key
 
 
+def test_clamp_state_holds_the_state_to_the_datasets_range(ckpt, tmp_path):
+    stats = varied_stats()
+    lo = np.array(stats[OBS_STATE]["mean"], np.float32) - 1
+    stats[OBS_STATE].update(min=lo.tolist(), max=(lo + 2).tolist())
+    torch.manual_seed(0)
+    model = wake(DECO(get_preset("debug").model), 0)
+    path = save_checkpoint(tmp_path / "ckpt", model, stats=stats, preset="debug", data=DATA)
+    clamped = PolicyRuntime.from_checkpoint(path, clamp_state=True)
+    free = PolicyRuntime.from_checkpoint(path)
+    noise = torch.zeros(8, 28)
+    inside = {**make_obs(), OBS_STATE: lo + 1}
+    beyond = {**inside, OBS_STATE: inside[OBS_STATE].copy()}
+    beyond[OBS_STATE][[3, 26]] = [lo[3] - 5, lo[26] + 9]  # below the minimum and above the maximum
+    edge = {**inside, OBS_STATE: inside[OBS_STATE].copy()}
+    edge[OBS_STATE][[3, 26]] = [lo[3], lo[26] + 2]
+    got = clamped.predict_action_chunk(beyond, noise=noise)
+    np.testing.assert_allclose(got, free.predict_action_chunk(edge, noise=noise), rtol=0, atol=1e-6)
+    assert np.abs(free.predict_action_chunk(beyond, noise=noise) - got).max() > 1e-3
+    # inside the range nothing changes
+    np.testing.assert_array_equal(
+        clamped.predict_action_chunk(inside, noise=noise), free.predict_action_chunk(inside, noise=noise)
+    )
+    assert clamped.metadata["clamp_state"] is True and free.metadata["clamp_state"] is False
+    with pytest.raises(ValueError, match="min and max"):  # stats with mean and std only
+        PolicyRuntime.from_checkpoint(ckpt, clamp_state=True)
+
+
 def test_plugin_adapter_scales_taxels_like_training(ckpt, tmp_path):
     adapter = make_adapter(ckpt, tmp_path / "adapter")
     policy = PolicyRuntime.from_checkpoint(ckpt, adapter, seed=0)

@@ -107,6 +107,17 @@ def state_bounds(
     return lo - tolerance * span, hi + tolerance * span
 
 
+def state_range(stats: Mapping[str, Any], dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """The dataset's per-dimension state [min, max] (float32), from a checkpoint's normalisation stats."""
+    st = stats.get(OBS_STATE)
+    if not isinstance(st, Mapping) or "min" not in st or "max" not in st:
+        raise ValueError("clamp_state needs the state's min and max in the checkpoint's normalization.json")
+    lo, hi = np.asarray(st["min"], np.float32), np.asarray(st["max"], np.float32)
+    if lo.shape != (dim,) or hi.shape != (dim,):
+        raise ValueError(f"the state's min and max have shapes {lo.shape}, {hi.shape}; expected ({dim},)")
+    return lo, hi
+
+
 class PolicyRuntime:
     """A DecoPolicy network plus raw-observation checks, image fitting, seeding and the action queue.
 
@@ -125,6 +136,7 @@ class PolicyRuntime:
         resize: str | None = None,
         adapter_sha256: str | None = None,
         range_tolerance: float | None = RANGE_TOLERANCE,
+        clamp_state: bool = False,
     ) -> None:
         cfg = net.cfg
         if cfg.prompt_dim:
@@ -171,6 +183,11 @@ class PolicyRuntime:
             if range_tolerance is not None
             else None
         )
+        # The state clamped to the dataset's per-dimension [min, max] before it reaches the network: a
+        # joint beyond anything demonstrated (a thumb closed on a missed grasp, a head that never moved in
+        # the demonstrations drifting by 1e-7 rad) otherwise reaches the network tens of stds out.
+        self.clamp_state = clamp_state
+        self._state_range = state_range(net.normalizer.stats, cfg.state_dim) if clamp_state else None
         self._generator = torch.Generator().manual_seed(seed) if seed is not None else None
         self._queue: deque[np.ndarray] = deque()
         self.obs_horizon = cfg.obs_horizon  # frames the network sees: the runtime keeps the last ones
@@ -195,6 +212,7 @@ class PolicyRuntime:
         range_tolerance: float | None = RANGE_TOLERANCE,
         backend: str = "torch",
         num_steps: int | None = None,
+        clamp_state: bool = False,
     ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
@@ -202,7 +220,9 @@ class PolicyRuntime:
         "onnxruntime", "openvino" and "openvino-bf16" run a DECO checkpoint exported to ONNX (exported into a
         cache at the first load), or an exported folder (`deco export`), on the CPU; "torch-compile" compiles
         a DECO checkpoint's sampler with torch.compile at load, on `device`; see deco.backends.
-        num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backends."""
+        num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backends.
+        clamp_state clamps each observed state to the dataset's per-dimension [min, max] before the network
+        sees it (after the range check)."""
         from deco.backends import EXPORTED_BACKENDS, check_backend
         from deco.backends.runners import exported_policy
         from deco.checkpoint import read_json
@@ -240,6 +260,7 @@ class PolicyRuntime:
             seed=seed,
             adapter_sha256=adapter_sha,
             range_tolerance=range_tolerance,
+            clamp_state=clamp_state,
         )
 
     def session(self) -> PolicyRuntime:
@@ -286,7 +307,10 @@ class PolicyRuntime:
                 img = np.require(img, dtype=np.uint8, requirements=["C", "W"])
                 batch[key] = torch.from_numpy(img).permute(2, 0, 1)[None]  # [1, 3, H, W]
             elif f.kind == "vector":
-                batch[key] = torch.from_numpy(np.array(value, dtype=np.float32))[None]  # [1, n]
+                vec = np.array(value, dtype=np.float32)
+                if key == OBS_STATE and self._state_range is not None:
+                    vec = np.clip(vec, *self._state_range)
+                batch[key] = torch.from_numpy(vec)[None]  # [1, n]
             else:
                 batch[key] = torch.tensor([int(np.asarray(value).reshape(()))], dtype=torch.int64)  # [1]
         return batch
@@ -406,6 +430,7 @@ class PolicyRuntime:
             "n_action_steps": self.n_action_steps,
             "action_stride": self.action_stride,
             "temporal_ensemble_coeff": self.temporal_ensemble_coeff,
+            "clamp_state": self.clamp_state,
         }
 
 

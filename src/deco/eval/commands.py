@@ -60,6 +60,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="seed of the sampler's noise, restarted every episode (as `deco bench learning` does)",
     )
     p.add_argument(
+        "--clamp-state",
+        action="store_true",
+        help="clamp the observed state to the training data's per-joint [min, max] before the network sees "
+        "it (off by default, and in `deco bench learning`)",
+    )
+    p.add_argument(
         "--backend",
         default="torch",
         choices=BACKENDS,
@@ -139,9 +145,10 @@ def _eval(args: argparse.Namespace) -> int:
         n_action_steps=args.n_action_steps,
         num_steps=args.sampling_steps,
         seed=args.noise_seed,
+        clamp_state=args.clamp_state,
     )
     try:  # check the overrides here, once, not in every worker after the episodes began
-        if args.n_action_steps is not None or args.sampling_steps is not None:
+        if args.n_action_steps is not None or args.sampling_steps is not None or args.clamp_state:
             factory(None)
     except ValueError as err:
         raise SystemExit(f"deco eval: {err}") from None
@@ -165,6 +172,7 @@ def _eval(args: argparse.Namespace) -> int:
         "n_action_steps": args.n_action_steps,
         "sampling_steps": args.sampling_steps,
         "noise_seed": args.noise_seed,
+        "clamp_state": args.clamp_state,
         "image_size": list(args.image_size),
         "workers": args.workers,
         "batch": args.batch,

@@ -80,6 +80,7 @@ def checkpoint_policy(
     n_action_steps: int | None = None,
     num_steps: int | None = None,
     seed: int | None = 0,
+    clamp_state: bool = False,
 ) -> PolicyLike:
     """A checkpoint's PolicyRuntime as a policy (picklable as a `functools.partial` of the arguments before
     `env`): `threads` torch threads in this process (None leaves them), the rest as
@@ -98,6 +99,7 @@ def checkpoint_policy(
         n_action_steps=n_action_steps,
         num_steps=num_steps,
         seed=seed,
+        clamp_state=clamp_state,
     )
 
 
