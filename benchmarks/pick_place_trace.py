@@ -1,0 +1,85 @@
+"""A trained policy's closed-loop `pick_place` episodes beside the expert's, step by step, on the same seeds.
+
+    python benchmarks/pick_place_trace.py CHECKPOINT [--seeds 0 1 2] [--n-action-steps 4] [--clamp-state]
+
+Per episode: how it ended; how far the plate travelled towards the middle (at most and at the end; the task
+wants 8 cm) and when the left hand first held it; how long the right hand held the block; and how far the
+observed state strayed from the training data, as the largest |normalised state| (the network's input:
+(x - mean) / std per joint) and the joint where it happened, with the largest distance of a commanded arm
+target from the joints. Seeds 0, 1, ... are the demonstrations' seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("checkpoint")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--n-action-steps", type=int, default=4)
+    ap.add_argument("--clamp-state", action="store_true")
+    ap.add_argument("--image-size", type=int, nargs=2, default=[96, 128], metavar=("H", "W"))
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from deco.constants import JOINT_NAMES, OBS_STATE
+    from deco.runtime import PolicyRuntime, state_range
+    from deco.sim.env import DecoSimEnv
+    from deco.sim.experts import make_expert
+    from deco.sim.tasks.base import touching
+
+    rt = PolicyRuntime.from_checkpoint(
+        args.checkpoint, n_action_steps=args.n_action_steps, seed=0, clamp_state=args.clamp_state
+    )
+    norm = rt.net.normalizer
+    loc, scale = norm.state_loc.numpy(), norm.state_scale.numpy()
+    bounds = state_range(norm.stats, rt.net.cfg.state_dim) if args.clamp_state else None
+    env = DecoSimEnv("pick_place", image_size=tuple(args.image_size))
+    task, expert = env.task, make_expert(env)
+    arms = np.r_[0:7, 13:20]
+
+    def policy(obs: dict) -> np.ndarray:
+        return rt.select_action({k: v for k, v in obs.items() if k in rt.features})
+
+    for seed in args.seeds:
+        for name, act, reset in (
+            ("expert", expert.select_action, expert.reset),
+            ("policy", policy, rt.reset),
+        ):
+            obs, _ = env.reset(seed=seed)
+            reset()
+            travel, held, in_hand, z_max, jump = [], [], 0, (0.0, 0), 0.0
+            while True:
+                state = obs[OBS_STATE]
+                seen = np.clip(state, *bounds) if bounds is not None else state  # what the network sees
+                z = np.abs((seen - loc) / scale)
+                if z.max() > z_max[0]:
+                    z_max = (float(z.max()), int(z.argmax()))
+                action = np.asarray(act(obs))
+                jump = max(jump, float(np.abs(action[arms] - state[arms]).max()))
+                obs, _, terminated, truncated, info = env.step(action)
+                m, d = env.model, env.data
+                travel.append(task.plate_start[1] - d.xpos[task.plate][1])
+                held.append(touching(m, d, {task.plate}, task.left_hand))
+                in_hand += touching(m, d, {task.block}, task.right_hand)
+                if terminated or truncated:
+                    break
+            first = int(np.argmax(held)) if any(held) else None
+            print(
+                f"seed {seed} {name:6s} {len(travel)} steps, {'success' if info['success'] else info['failure']}; "
+                f"plate towards the middle: max {100 * max(travel):.1f} cm, end {100 * travel[-1]:.1f} cm; "
+                f"left hand holds it from step {first} for {sum(held)} steps; right hand holds the block "
+                f"{in_hand} steps; max |normalised state| {z_max[0]:.1f} ({JOINT_NAMES[z_max[1]]}); "
+                f"max arm target - joints {jump:.2f} rad",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
