@@ -263,6 +263,9 @@ def test_binds_to_loopback_by_default(server):
 def test_deco_serve_command(ckpt, expected, tmp_path, capsys):
     assert main(["serve", str(tmp_path / "missing")]) == 2
     assert "cannot load" in capsys.readouterr().err
+    # --clamp-state needs the state's min and max, which this checkpoint's statistics lack
+    assert main(["serve", str(ckpt), "--clamp-state"]) == 2
+    assert "min and max" in capsys.readouterr().err
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "deco", "serve", str(ckpt), "--port", "0", "--seed", str(SEED)],

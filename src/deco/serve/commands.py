@@ -85,6 +85,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--action-stride", type=int, default=1, help="execute every k-th action of a chunk")
     p.add_argument(
+        "--clamp-state",
+        action="store_true",
+        help="clamp each observed state to the training data's per-joint [min, max] before the network "
+        "sees it (the metadata says so)",
+    )
+    p.add_argument(
         "--temporal-ensemble-coeff",
         type=float,
         default=None,
@@ -135,6 +141,7 @@ def _serve(args: argparse.Namespace) -> int:
             temporal_ensemble_coeff=args.temporal_ensemble_coeff,
             seed=args.seed,
             backend=args.backend,
+            clamp_state=args.clamp_state,
         )
     except (CheckpointError, ValueError, KeyError, TypeError, OSError, RuntimeError) as err:
         # RuntimeError: torch refusing the device (no CUDA driver, unknown device string)
