@@ -29,7 +29,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from deco.constants import JOINT_NAMES, OBS_STATE
-    from deco.runtime import PolicyRuntime, state_range
+    from deco.runtime import PolicyRuntime
     from deco.sim.env import DecoSimEnv
     from deco.sim.experts import make_expert
     from deco.sim.tasks.base import touching
@@ -37,15 +37,16 @@ def main() -> None:
     rt = PolicyRuntime.from_checkpoint(
         args.checkpoint, n_action_steps=args.n_action_steps, seed=0, clamp_state=args.clamp_state
     )
-    norm = rt.net.normalizer
-    loc, scale = norm.state_loc.numpy(), norm.state_scale.numpy()
-    bounds = state_range(norm.stats, rt.net.cfg.state_dim) if args.clamp_state else None
+    loc, scale = rt.net.normalizer.state_loc.numpy(), rt.net.normalizer.state_scale.numpy()
     env = DecoSimEnv("pick_place", image_size=tuple(args.image_size))
     task, expert = env.task, make_expert(env)
     arms = np.r_[0:7, 13:20]
 
+    def seen(obs: dict) -> dict:
+        return {k: v for k, v in obs.items() if k in rt.features}
+
     def policy(obs: dict) -> np.ndarray:
-        return rt.select_action({k: v for k, v in obs.items() if k in rt.features})
+        return rt.select_action(seen(obs))
 
     for seed in args.seeds:
         for name, act, reset in (
@@ -57,8 +58,8 @@ def main() -> None:
             travel, held, in_hand, z_max, jump = [], [], 0, (0.0, 0), 0.0
             while True:
                 state = obs[OBS_STATE]
-                seen = np.clip(state, *bounds) if bounds is not None else state  # what the network sees
-                z = np.abs((seen - loc) / scale)
+                network_state = rt.to_batch(seen(obs))[OBS_STATE][0].numpy()  # clamped with --clamp-state
+                z = np.abs((network_state - loc) / scale)
                 if z.max() > z_max[0]:
                     z_max = (float(z.max()), int(z.argmax()))
                 action = np.asarray(act(obs))

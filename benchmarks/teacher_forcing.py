@@ -85,8 +85,9 @@ def main() -> None:
             pred, want = two[0][:n], actions[t : t + n]
             arm.append(np.abs(pred[:, ARMS] - want[:, ARMS]).mean())
             finger.append(np.abs(pred[:, FINGERS] - want[:, FINGERS]).mean())
-            hand.append(np.linalg.norm(hand_positions(pred) - hand_positions(want), axis=-1).mean(0))
-            spread.append(np.linalg.norm(hand_positions(pred) - hand_positions(two[1][:n]), axis=-1).mean(0))
+            at = hand_positions(pred)
+            hand.append(np.linalg.norm(at - hand_positions(want), axis=-1).mean(0))
+            spread.append(np.linalg.norm(at - hand_positions(two[1][:n]), axis=-1).mean(0))
     hand_cm, spread_cm = 100 * np.asarray(hand), 100 * np.asarray(spread)
     lr = lambda x: [round(float(v), 2) for v in x]  # noqa: E731
     print(

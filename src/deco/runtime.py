@@ -89,18 +89,17 @@ def state_bounds(
     st = stats.get(OBS_STATE)
     if not dim or not isinstance(st, Mapping):
         return None
-    try:
-        if "min" in st and "max" in st:
-            lo, hi = np.asarray(st["min"], np.float64), np.asarray(st["max"], np.float64)
-        elif "mean" in st and "std" in st:
-            mean, std = np.asarray(st["mean"], np.float64), np.asarray(st["std"], np.float64)
-            lo, hi = mean - 3 * std, mean + 3 * std
-        else:
-            return None
-    except (TypeError, ValueError):
+    if "min" in st and "max" in st:
+        found = _state_stat_pair(st, "min", "max", dim)
+    elif "mean" in st and "std" in st:
+        found = _state_stat_pair(st, "mean", "std", dim)
+        if found is not None:
+            found = (found[0] - 3 * found[1], found[0] + 3 * found[1])
+    else:
         return None
-    if lo.shape != (dim,) or hi.shape != (dim,):
+    if found is None:
         return None
+    lo, hi = found
     # At least 0.01 per dimension: a joint that never moved in the demonstrations (a head at 0 rad)
     # still admits a policy's small drift (+-1 rad at the default tolerance); 1e12 is still refused.
     span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, 1e-2)])
@@ -110,12 +109,22 @@ def state_bounds(
 def state_range(stats: Mapping[str, Any], dim: int) -> tuple[np.ndarray, np.ndarray]:
     """The dataset's per-dimension state [min, max] (float32), from a checkpoint's normalisation stats."""
     st = stats.get(OBS_STATE)
-    if not isinstance(st, Mapping) or "min" not in st or "max" not in st:
-        raise ValueError("clamp_state needs the state's min and max in the checkpoint's normalization.json")
-    lo, hi = np.asarray(st["min"], np.float32), np.asarray(st["max"], np.float32)
-    if lo.shape != (dim,) or hi.shape != (dim,):
-        raise ValueError(f"the state's min and max have shapes {lo.shape}, {hi.shape}; expected ({dim},)")
-    return lo, hi
+    found = _state_stat_pair(st, "min", "max", dim) if isinstance(st, Mapping) else None
+    if found is None:
+        raise ValueError(
+            f"clamp_state needs the state's min and max ({dim} numbers each) in the checkpoint's "
+            "normalization.json"
+        )
+    return found[0].astype(np.float32), found[1].astype(np.float32)
+
+
+def _state_stat_pair(st: Mapping[str, Any], a: str, b: str, dim: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """st[a] and st[b] as float64 vectors of length `dim`, or None when either is missing or malformed."""
+    try:
+        x, y = np.asarray(st[a], np.float64), np.asarray(st[b], np.float64)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return (x, y) if x.shape == y.shape == (dim,) else None
 
 
 class PolicyRuntime:
@@ -186,7 +195,6 @@ class PolicyRuntime:
         # The state clamped to the dataset's per-dimension [min, max] before it reaches the network: a
         # joint beyond anything demonstrated (a thumb closed on a missed grasp, a head that never moved in
         # the demonstrations drifting by 1e-7 rad) otherwise reaches the network tens of stds out.
-        self.clamp_state = clamp_state
         self._state_range = state_range(net.normalizer.stats, cfg.state_dim) if clamp_state else None
         self._generator = torch.Generator().manual_seed(seed) if seed is not None else None
         self._queue: deque[np.ndarray] = deque()
@@ -262,6 +270,11 @@ class PolicyRuntime:
             range_tolerance=range_tolerance,
             clamp_state=clamp_state,
         )
+
+    @property
+    def clamp_state(self) -> bool:
+        """Whether observed states are clamped to the dataset's range before the network sees them."""
+        return self._state_range is not None
 
     def session(self) -> PolicyRuntime:
         """A runtime sharing this one's network and settings, with a fresh queue and its own random stream
