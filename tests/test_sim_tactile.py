@@ -63,7 +63,7 @@ def test_scripted_grasp_raises_contacting_pads_and_leaves_the_rest_at_zero(grasp
 
 def test_pressing_harder_reads_higher():
     """The pads follow the force the hand puts on the lid: its spring plus what its stop takes."""
-    from deco.sim.tasks.lid_press import SPRING_PRELOAD
+    from deco.sim.tasks.lid_press import SPRING_PRELOAD, SPRING_STIFFNESS
 
     env = DecoSimEnv("lid_press", render=False)
     expert = make_expert(env)
@@ -74,7 +74,7 @@ def test_pressing_harder_reads_higher():
         obs, _, terminated, truncated, _ = env.step(expert.select_action(obs))
         felt = float(obs[tactile_key("right")].sum()) / GAIN
         if felt > 0:
-            spring = env.model.jnt_stiffness[task.joint] * (SPRING_PRELOAD - env.data.qpos[task.qadr])
+            spring = SPRING_STIFFNESS * (SPRING_PRELOAD - env.data.qpos[task.qadr])
             pads.append(felt)
             true.append(spring + task.stop_force(env.data))
         if terminated or truncated:

@@ -13,7 +13,7 @@ from deco.sim.experts import EXPERTS, make_expert
 from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert
 from deco.sim.experts.blind import SWEEP_SEED, blind_candidates, run_blind, sweep_blind
 from deco.sim.tasks import TASKS
-from deco.sim.tasks.lid_press import LATCH_BAND, LID_TRAVEL
+from deco.sim.tasks.lid_press import LATCH_FORCE, LID_TRAVEL, STOP_STIFFNESS
 from deco.sim.tasks.plug_insert import BREAK_FORCE, SEAT_STIFFNESS
 
 
@@ -53,9 +53,9 @@ def test_pick_place_randomises_the_scene():
     assert np.ptp(np.stack(starts), axis=0)[[0, 1, 3, 4]].min() > 1e-3
 
 
-@pytest.mark.parametrize(("task", "hidden"), [("lid_press", "spring_force"), ("plug_insert", "seat_depth")])
+@pytest.mark.parametrize(("task", "hidden"), [("lid_press", "stop_stiffness"), ("plug_insert", "seat_depth")])
 def test_hidden_parameters_vary_while_the_cameras_see_the_same(task, hidden):
-    """The lid's spring and the plug's seat change per episode; placed alike, the scenes render alike."""
+    """The lid's stop and the plug's seat change per episode; placed alike, the scenes render alike."""
     import mujoco
 
     env = DecoSimEnv(task, image_size=(48, 64))
@@ -77,6 +77,7 @@ class Presser(ScriptedExpert):
     """Presses the lid onto its stop, then a fixed depth further, and lets go (a blind policy's move)."""
 
     depth = 0.0
+    step: float | None = None  # m per control step past the stop (None: one smooth 12-step move)
 
     def script(self):
         task = self.env.task
@@ -95,7 +96,12 @@ class Presser(ScriptedExpert):
             yield from self.move(1, right=(pos, PALM_DOWN))
         goal = pos.copy()
         goal[2] -= self.depth
-        yield from self.move(12, right=(goal, PALM_DOWN))
+        if self.step is None:
+            yield from self.move(12, right=(goal, PALM_DOWN))
+        else:  # at a constant speed, as the expert presses
+            for _ in range(round(self.depth / self.step)):
+                pos[2] -= self.step
+                yield from self.move(1, right=(pos, PALM_DOWN))
         yield from self.hold(6)
         self.felt = float(np.asarray(self.obs[tactile_key("right")]).sum())
         yield from self.move(15, right=(above, PALM_DOWN))
@@ -112,11 +118,40 @@ def test_lid_latches_only_inside_its_band_and_jams_when_pressed_too_hard():
     hard = Presser(env)
     hard.depth = 0.01  # far past the band
     info = _rollout(env, hard, seed=5)
-    assert info["failure"] == "jammed" and env.task.peak_force > env.task.band[1]
-    # Same episode, the touch expert: it feels the spring, presses into the band and lets go.
+    assert info["failure"] == "jammed" and env.task.peak_force > LATCH_FORCE[1]
+    # Same episode, the touch expert: it presses until the pads feel the band, and lets go.
     assert _rollout(env, make_expert(env), seed=5)["success"]
-    lo, hi = env.task.band
-    assert env.task.latched and lo <= LATCH_BAND[0] * env.task.spring_force + 1e-9 <= hi
+    assert env.task.latched and LATCH_FORCE[0] <= env.task.peak_force <= LATCH_FORCE[1]
+
+
+def _press_past_stop(stiffness: float, depth: float, step: float = 0.0002) -> tuple[list[float], dict]:
+    """Down to the stop, then `depth` further at `step` m per control step, on a stop of `stiffness`:
+    the press force of each control step past the stop, and the episode's end."""
+    env = DecoSimEnv("lid_press", render=False, max_steps=400)
+    presser = Presser(env)
+    obs, info = env.reset(seed=5)
+    env.model.tendon_stiffness[env.task.stop] = env.task.stop_stiffness = stiffness
+    presser.reset()
+    presser.depth, presser.step = depth, step
+    forces = []
+    while True:
+        obs, _, terminated, truncated, info = env.step(presser.select_action(obs))
+        if env.task.depth_past_stop(env.data) > 0:
+            forces.append(env.task.press_force(env.data))
+        if terminated or truncated:
+            return forces, info
+
+
+def test_lid_stop_is_sprung_so_touch_has_time_to_stop_the_press():
+    """On the stiffest stop, pressed at the expert's slow speed, the force stays inside the latch's band
+    for several control steps (time for a policy that executes a few actions of each chunk); a depth that
+    latches one stop under- or over-presses another, so no fixed depth suits every episode."""
+    forces, info = _press_past_stop(STOP_STIFFNESS[1], 0.006)
+    lo, hi = LATCH_FORCE
+    assert sum(lo <= f <= hi for f in forces) >= 4
+    assert info["failure"] == "jammed"
+    soft, _ = _press_past_stop(STOP_STIFFNESS[0], 0.006)
+    assert max(soft) < lo  # the same depth on the softest stop does not reach the band
 
 
 def test_plug_breaks_when_pushed_past_its_seat():
