@@ -63,8 +63,6 @@ def test_scripted_grasp_raises_contacting_pads_and_leaves_the_rest_at_zero(grasp
 
 def test_pressing_harder_reads_higher():
     """The pads follow the force the hand puts on the lid: its spring plus what its stop takes."""
-    from deco.sim.tasks.lid_press import SPRING_PRELOAD, SPRING_STIFFNESS
-
     env = DecoSimEnv("lid_press", render=False)
     expert = make_expert(env)
     obs, _ = env.reset(seed=4)
@@ -74,9 +72,8 @@ def test_pressing_harder_reads_higher():
         obs, _, terminated, truncated, _ = env.step(expert.select_action(obs))
         felt = float(obs[tactile_key("right")].sum()) / GAIN
         if felt > 0:
-            spring = SPRING_STIFFNESS * (SPRING_PRELOAD - env.data.qpos[task.qadr])
             pads.append(felt)
-            true.append(spring + task.stop_force(env.data))
+            true.append(task.lid_force(env.data))
         if terminated or truncated:
             break
     env.close()

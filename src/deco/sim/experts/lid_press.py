@@ -70,7 +70,7 @@ class LidPressExpert(ScriptedExpert):
         yield from self.hold(60)
 
     def _press_by_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
-        """Press on past the stop until the pads read the band's middle."""
+        """Press on past the stop until the pads read `target`, slowing down near it."""
         start = pos[2]
         while start - pos[2] < MAX_PRESS:
             force = hand_force(self.obs, "right")

@@ -134,13 +134,14 @@ class LidPress(Task):
         bottom = lower_limit_force(data, self.joint, self.qadr, -LID_TRAVEL - PAST_STOP)
         return self.stop_stiffness * self.depth_past_stop(data) + bottom
 
-    def press_force(self, data: mujoco.MjData) -> float:
-        """Total force (N) the lid takes from the hand when at or past its stop (0 above it): the
-        spring's and the stop's; what the latch responds to and the pads read."""
-        if not self.lid_down(data):
-            return 0.0
+    def lid_force(self, data: mujoco.MjData) -> float:
+        """Total force (N) the lid pushes back with now: its spring's and its stop's (what the pads read)."""
         spring = SPRING_STIFFNESS * (SPRING_PRELOAD - float(data.qpos[self.qadr]))
         return spring + self.stop_force(data)
+
+    def press_force(self, data: mujoco.MjData) -> float:
+        """The lid's force when it is at or past its stop, 0 above it: what the latch responds to."""
+        return self.lid_force(data) if self.lid_down(data) else 0.0
 
     def lid_down(self, data: mujoco.MjData) -> bool:
         return bool(data.qpos[self.qadr] < -LID_TRAVEL + AT_STOP)
