@@ -55,3 +55,14 @@ def test_record_train_eval(tmp_path):
     assert main([*args, "--max-steps", "4", "--n-videos", "0", "--out", str(clamped), "--clamp-state"]) == 0
     info = json.loads((clamped / "eval_info.json").read_text())
     assert info["clamp_state"] is True and info["episodes"][0]["steps"] == 4
+    assert info["noise_scale"] == 1.0
+    with pytest.raises(SystemExit, match="noise_scale must be"):
+        main([*args, "--n-videos", "0", "--out", str(report), "--noise-scale", "-1"])
+    # ACT's temporal ensemble, as `deco serve` offers it: a chunk every step
+    ensembled = tmp_path / "eval_ensembled"
+    te = ["--temporal-ensemble-coeff", "0.01"]
+    assert main([*args, "--max-steps", "3", "--n-videos", "0", "--out", str(ensembled), *te]) == 0
+    info = json.loads((ensembled / "eval_info.json").read_text())
+    assert info["temporal_ensemble_coeff"] == 0.01 and info["episodes"][0]["steps"] == 3
+    with pytest.raises(SystemExit, match="replans every step"):
+        main([*args, "--n-videos", "0", "--out", str(report), *te, "--n-action-steps", "4"])

@@ -139,6 +139,26 @@ def test_clamp_state_holds_the_state_to_the_datasets_range(ckpt, tmp_path):
         PolicyRuntime.from_checkpoint(ckpt, clamp_state=True)
 
 
+def test_noise_scale_multiplies_the_starting_noise(ckpt):
+    obs = make_obs()
+    full, cold = PolicyRuntime.from_checkpoint(ckpt, seed=3), PolicyRuntime.from_checkpoint(ckpt, seed=3)
+    half = PolicyRuntime.from_checkpoint(ckpt, seed=3, noise_scale=0.5)
+    zero = PolicyRuntime.from_checkpoint(ckpt, seed=3, noise_scale=0.0)
+    noise = full.draw_noise()
+    assert torch.count_nonzero(noise) > 0
+    torch.testing.assert_close(half.draw_noise(), 0.5 * noise, rtol=0, atol=0)  # the same stream, scaled
+    assert torch.count_nonzero(zero.draw_noise()) == 0
+    # at 0 every chunk is the chunk of zero noise, however far the stream has moved
+    z = full.predict_action_chunk(obs, noise=torch.zeros(8, 28))
+    for _ in range(2):
+        np.testing.assert_allclose(zero.predict_action_chunk(obs), z, rtol=0, atol=1e-6)
+    assert np.abs(cold.predict_action_chunk(obs) - z).max() > 1e-4  # scale 1 samples from the noise
+    assert zero.metadata["noise_scale"] == 0.0 and full.metadata["noise_scale"] == 1.0
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="noise_scale"):
+            PolicyRuntime.from_checkpoint(ckpt, noise_scale=bad)
+
+
 def test_plugin_adapter_scales_taxels_like_training(ckpt, tmp_path):
     adapter = make_adapter(ckpt, tmp_path / "adapter")
     policy = PolicyRuntime.from_checkpoint(ckpt, adapter, seed=0)

@@ -146,6 +146,7 @@ class PolicyRuntime:
         adapter_sha256: str | None = None,
         range_tolerance: float | None = RANGE_TOLERANCE,
         clamp_state: bool = False,
+        noise_scale: float = 1.0,
     ) -> None:
         cfg = net.cfg
         if cfg.prompt_dim:
@@ -158,6 +159,8 @@ class PolicyRuntime:
             resize or ckpt.get("data", {}).get("resize") or ckpt.get("train", {}).get("resize") or "letterbox"
         )
         check_resize_mode(resize)
+        if not (np.isfinite(noise_scale) and noise_scale >= 0):
+            raise ValueError(f"noise_scale must be a finite number >= 0, got {noise_scale}")
         if action_stride < 1:
             raise ValueError(f"action_stride must be >= 1, got {action_stride}")
         plan_len = len(range(0, cfg.chunk_size, action_stride))  # actions of one chunk at this stride
@@ -184,6 +187,7 @@ class PolicyRuntime:
         self.action_stride = action_stride
         self.temporal_ensemble_coeff = temporal_ensemble_coeff
         self.seed = seed
+        self.noise_scale = float(noise_scale)
         self.adapter_sha256 = adapter_sha256
         self.features = observation_features(net)
         self.range_tolerance = range_tolerance
@@ -221,6 +225,7 @@ class PolicyRuntime:
         backend: str = "torch",
         num_steps: int | None = None,
         clamp_state: bool = False,
+        noise_scale: float = 1.0,
     ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
@@ -230,7 +235,8 @@ class PolicyRuntime:
         a DECO checkpoint's sampler with torch.compile at load, on `device`; see deco.backends.
         num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backends.
         clamp_state clamps each observed state to the dataset's per-dimension [min, max] before the network
-        sees it (after the range check)."""
+        sees it (after the range check). noise_scale multiplies the sampler's starting noise (see
+        draw_noise)."""
         from deco.backends import EXPORTED_BACKENDS, check_backend
         from deco.backends.runners import exported_policy
         from deco.checkpoint import read_json
@@ -269,6 +275,7 @@ class PolicyRuntime:
             adapter_sha256=adapter_sha,
             range_tolerance=range_tolerance,
             clamp_state=clamp_state,
+            noise_scale=noise_scale,
         )
 
     @property
@@ -367,10 +374,15 @@ class PolicyRuntime:
 
     def draw_noise(self, generator: torch.Generator | None = None) -> torch.Tensor:
         """The starting noise (T, A) of this runtime's next chunk: from `generator`, else its seeded
-        stream, else torch's global RNG (drawn as the network itself would draw it)."""
+        stream, else torch's global RNG (drawn as the network itself would draw it), times `noise_scale`.
+
+        noise_scale < 1 samples nearer the centre of the prior (a lower temperature; 0 starts every chunk
+        from zero, so the chunk is a deterministic function of the observation); 1, the default, is the
+        distribution the network was trained to transport. The stream advances the same at every scale."""
         cfg = self.net.cfg
         g = generator if generator is not None else self._generator
-        return torch.randn((cfg.chunk_size, cfg.action_dim), generator=g, dtype=torch.float32)
+        noise = torch.randn((cfg.chunk_size, cfg.action_dim), generator=g, dtype=torch.float32)
+        return noise if self.noise_scale == 1.0 else noise * self.noise_scale
 
     def predict_batch(self, batches: list[dict[str, torch.Tensor]], noise: torch.Tensor) -> np.ndarray:
         """De-normalised chunks [B, T, A] float32 of B prepared observations (`to_batch`) and their
@@ -444,6 +456,7 @@ class PolicyRuntime:
             "action_stride": self.action_stride,
             "temporal_ensemble_coeff": self.temporal_ensemble_coeff,
             "clamp_state": self.clamp_state,
+            "noise_scale": self.noise_scale,
         }
 
 

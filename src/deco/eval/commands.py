@@ -60,6 +60,20 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="seed of the sampler's noise, restarted every episode (as `deco bench learning` does)",
     )
     p.add_argument(
+        "--temporal-ensemble-coeff",
+        type=float,
+        default=None,
+        help="ACT-style temporal ensembling: a chunk every step, each action the mean of every chunk that "
+        "covers it with weights exp(-coeff * i), i = 0 for the oldest (not with --n-action-steps)",
+    )
+    p.add_argument(
+        "--noise-scale",
+        type=float,
+        default=1.0,
+        help="multiply the sampler's starting noise by this (default 1, as trained; 0 makes each chunk a "
+        "deterministic function of the observation); DECO's flow and DP's DDIM",
+    )
+    p.add_argument(
         "--clamp-state",
         action="store_true",
         help="clamp the observed state to the training data's per-joint [min, max] before the network sees "
@@ -146,9 +160,17 @@ def _eval(args: argparse.Namespace) -> int:
         num_steps=args.sampling_steps,
         seed=args.noise_seed,
         clamp_state=args.clamp_state,
+        noise_scale=args.noise_scale,
+        temporal_ensemble_coeff=args.temporal_ensemble_coeff,
     )
     try:  # check the overrides here, once, not in every worker after the episodes began
-        if args.n_action_steps is not None or args.sampling_steps is not None or args.clamp_state:
+        if (
+            args.n_action_steps is not None
+            or args.sampling_steps is not None
+            or args.clamp_state
+            or args.noise_scale != 1.0
+            or args.temporal_ensemble_coeff is not None
+        ):
             factory(None)
     except ValueError as err:
         raise SystemExit(f"deco eval: {err}") from None
@@ -173,6 +195,8 @@ def _eval(args: argparse.Namespace) -> int:
         "sampling_steps": args.sampling_steps,
         "noise_seed": args.noise_seed,
         "clamp_state": args.clamp_state,
+        "noise_scale": args.noise_scale,
+        "temporal_ensemble_coeff": args.temporal_ensemble_coeff,
         "image_size": list(args.image_size),
         "workers": args.workers,
         "batch": args.batch,

@@ -81,6 +81,8 @@ def checkpoint_policy(
     num_steps: int | None = None,
     seed: int | None = 0,
     clamp_state: bool = False,
+    noise_scale: float = 1.0,
+    temporal_ensemble_coeff: float | None = None,
 ) -> PolicyLike:
     """A checkpoint's PolicyRuntime as a policy (picklable as a `functools.partial` of the arguments before
     `env`): `threads` torch threads in this process (None leaves them), the rest as
@@ -100,6 +102,8 @@ def checkpoint_policy(
         num_steps=num_steps,
         seed=seed,
         clamp_state=clamp_state,
+        noise_scale=noise_scale,
+        temporal_ensemble_coeff=temporal_ensemble_coeff,
     )
 
 

@@ -91,6 +91,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "sees it (the metadata says so)",
     )
     p.add_argument(
+        "--noise-scale",
+        type=float,
+        default=1.0,
+        help="multiply the sampler's starting noise by this (default 1, as trained; 0: each chunk a "
+        "deterministic function of the observation; the metadata says so)",
+    )
+    p.add_argument(
         "--temporal-ensemble-coeff",
         type=float,
         default=None,
@@ -142,6 +149,7 @@ def _serve(args: argparse.Namespace) -> int:
             seed=args.seed,
             backend=args.backend,
             clamp_state=args.clamp_state,
+            noise_scale=args.noise_scale,
         )
     except (CheckpointError, ValueError, KeyError, TypeError, OSError, RuntimeError) as err:
         # RuntimeError: torch refusing the device (no CUDA driver, unknown device string)
