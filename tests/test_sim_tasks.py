@@ -154,34 +154,6 @@ def test_lid_stop_is_sprung_so_touch_has_time_to_stop_the_press():
     assert max(soft) < lo  # the same depth on the softest stop does not reach the band
 
 
-def test_lid_press_expert_marks_its_lift_in_the_state():
-    """The lift's frames, whose force falls back through the press's values, differ from every press
-    frame in the measured thumb rotation: a policy that sees one frame can tell the one from the other."""
-    from deco.sim.experts.base import hand_force
-    from deco.sim.experts.lid_press import RELEASE_HAND, LidPressExpert
-
-    env = DecoSimEnv("lid_press", render=False)
-    expert = make_expert(env)
-    obs, _ = env.reset(seed=1)  # a soft stop (330 N/m): the lift passes back through the press's forces
-    assert env.task.stop_stiffness < 1000
-    expert.reset()
-    thumbs, forces = [], []
-    while True:
-        thumbs.append(float(obs["observation.state"][RIGHT_HAND_SLICE][-1]))
-        forces.append(hand_force(obs, "right"))
-        obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
-        if terminated or truncated:
-            break
-    assert info["success"]
-    thumbs, forces = np.array(thumbs), np.array(forces)
-    first = int(np.argmax(forces >= LidPressExpert.target))  # the press ends here
-    pressing = forces[:first] > 0.5
-    lifting = (np.arange(len(forces)) > first) & (forces > 0.5) & (forces < LidPressExpert.target - 0.5)
-    assert pressing.sum() >= 10 and lifting.sum() >= 2
-    assert np.abs(thumbs[:first][pressing]).max() < 0.02
-    assert thumbs[lifting].min() > 0.5 * RELEASE_HAND[-1]
-
-
 def test_plug_breaks_when_pushed_past_its_seat():
     env = DecoSimEnv("plug_insert", render=False)
     deep = make_expert(env, blind={"push_depth": 0.046})

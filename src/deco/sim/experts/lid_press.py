@@ -4,10 +4,6 @@ With touch, the pads read the total force on the lid, which is what the latch re
 presses on past the stop, quickly while the force is well below the band and slowly near it, stops in the
 band, holds and lets go. If the lid springs back up (visible), it presses again.
 
-While it holds, the thumb turns a little (`RELEASE_HAND`), and stays turned while the hand lifts away: the
-state then says which phase the hand is in. Without it a policy that sees one frame cannot tell a hand
-that lifts off the lid, whose force falls back through the values of the press, from one that presses.
-
 Blind, the press past the stop is a fixed depth (`press_depth`, m, below where the lid first reached its
 stop), scaled by `retry_scale` on each retry: what a policy without touch can choose.
 """
@@ -19,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, hand_force
+from deco.sim.experts.base import PALM_DOWN, ScriptedExpert, hand_force
 from deco.sim.tasks.lid_press import LATCH_FORCE, LID_TRAVEL, LidPress
 
 TRAVEL_STEP = 0.0008  # m per control step while the lid travels to its stop
@@ -28,11 +24,7 @@ SLOW_ZONE = 0.004  # m above the stop where the travel slows down
 PRESS_FAST, PRESS_SLOW = 0.0005, 0.0002  # m per control step past the stop: far from the band, near it
 SLOW_WITHIN = 3.0  # N below the target where the press slows down
 MAX_PRESS = 0.04  # m past the stop at most
-HOLD_STEPS = 2  # control steps on the band before the thumb turns
-TURN_STEPS = 4  # control steps of the thumb's turn, still on the band: 6 in all before the hand lifts
-# The thumb's rotation (the hand's last joint) turned by 0.25 rad: the lift's mark in the state, within
-# the hand's speed limit over TURN_STEPS (the fastest step of the minimum-jerk turn is 0.099 rad)
-RELEASE_HAND = HAND_FLAT + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.25])
+HOLD_STEPS = 6  # control steps on the band before letting go
 ATTEMPTS = 3
 
 
@@ -54,7 +46,7 @@ class LidPressExpert(ScriptedExpert):
         for _attempt in range(ATTEMPTS):
             touch = above.copy()
             touch[2] = task.lid_top(d) + 0.012
-            yield from self.move(15, right=(touch, PALM_DOWN), right_hand=HAND_FLAT)
+            yield from self.move(15, right=(touch, PALM_DOWN))
             pos = touch.copy()
             for _ in range(60):
                 if d.qpos[task.qadr] < -LID_TRAVEL + ON_STOP:
@@ -69,7 +61,6 @@ class LidPressExpert(ScriptedExpert):
             else:
                 yield from self._press_blind(pos, scale * self.blind["press_depth"])
             yield from self.hold(HOLD_STEPS)
-            yield from self.move(TURN_STEPS, right_hand=RELEASE_HAND)
             yield from self.move(15, right=(above, PALM_DOWN))
             yield from self.hold(4)
             if task.jammed or d.qpos[task.qadr] < -0.5 * LID_TRAVEL:  # the lid stayed down: latched
