@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from deco.baselines.config import CONFIG_CLASSES, ACTConfig, BaselineConfig, DPConfig
-from deco.constants import TACTILE_SCALES, TactileScale
+from deco.constants import ACTION_FRAMES, TACTILE_SCALES, ActionFrame, TactileScale
 
 Backbone = Literal["resnet18", "resnet34"]
 TactileKind = Literal["none", "taxels", "images", "coupled"]
@@ -53,6 +53,7 @@ class ModelConfig:
     adapter_placement: Literal["reference", "parallel"] = "reference"  # where the MLP adapter reads
     prompt_dim: int = 0  # width of precomputed language embeddings (768 for T5-base); 0 = none
     pathway: Pathway = "decoupled"  # decoupled (paper) | permuted (state by cross-attn, tactile by AdaLN)
+    action_frame: ActionFrame = "absolute"  # absolute targets (paper) | state: targets minus the state
 
     def __post_init__(self) -> None:
         if self.dim % self.heads:
@@ -81,6 +82,13 @@ class ModelConfig:
             raise ValueError(f"image_size must be (H, W) with both >= 32, got {self.image_size}")
         if self.tactile_scale not in TACTILE_SCALES:
             raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose one of {TACTILE_SCALES}")
+        if self.action_frame not in ACTION_FRAMES:
+            raise ValueError(f"unknown action_frame {self.action_frame!r}; choose one of {ACTION_FRAMES}")
+        if self.action_frame == "state" and self.state_dim != self.action_dim:
+            raise ValueError(
+                f"action_frame='state' predicts targets minus the state: state_dim ({self.state_dim}) must "
+                f"equal action_dim ({self.action_dim})"
+            )
 
     @property
     def head_dim(self) -> int:
@@ -208,6 +216,9 @@ _SMALL = dict(image_size=(72, 96), backbone="resnet18", dim=256, heads=4, depth=
 # DECO-Sim's pads saturate (4095) in power grasps, while a plug seating on its spring reads 40-240
 # counts: x / max would leave that signal in the bottom 1-6% of the input. The log keeps it in 45-66%.
 _SIM_TOUCH = dict(tactile_scale="log")
+# Joint targets minus the state at the chunk's start: a chunk's actions spread 1.4-3x less than the targets
+# themselves on DECO-Sim's arms, and the network need not copy the state into them.
+_RELATIVE = dict(action_frame="state")
 _SMALL_TRAIN = dict(
     lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500, resize="resize"
 )
@@ -321,6 +332,39 @@ PRESETS: dict[str, Preset] = {
             TrainConfig(stage="scratch", **_SMALL_TRAIN),
             "CPU-sized DECO.cs: raw taxels joined to the state (AdaLN), trained from scratch",
         ),
+        # The same family predicting actions relative to the observed state (action_frame="state").
+        Preset(
+            "sim-small-rel",
+            ModelConfig(**_SMALL, **_RELATIVE),
+            TrainConfig(**_SMALL_TRAIN),
+            "sim-small predicting joint targets minus the observed state",
+        ),
+        Preset(
+            "sim-small-rel-p",
+            ModelConfig(**_SMALL, **_PLUGIN, **_SIM_TOUCH, **_RELATIVE),
+            TrainConfig(stage="plugin", **_SMALL_TRAIN),
+            "sim-small-p on sim-small-rel",
+            base="sim-small-rel",
+        ),
+        Preset(
+            "sim-small-rel-p-blind",
+            ModelConfig(**_SMALL, **_PLUGIN, tactile_scale="zero", **_RELATIVE),
+            TrainConfig(stage="plugin", **_SMALL_TRAIN),
+            "sim-small-p-blind on sim-small-rel",
+            base="sim-small-rel",
+        ),
+        Preset(
+            "sim-small-rel-ds",
+            ModelConfig(**_SMALL, **_TAXELS, **_SIM_TOUCH, **_RELATIVE),
+            TrainConfig(stage="scratch", **_SMALL_TRAIN),
+            "sim-small-ds predicting joint targets minus the observed state",
+        ),
+        Preset(
+            "sim-small-rel-cs",
+            ModelConfig(**_SMALL, tactile="coupled", **_SIM_TOUCH, **_RELATIVE),
+            TrainConfig(stage="scratch", **_SMALL_TRAIN),
+            "sim-small-cs predicting joint targets minus the observed state",
+        ),
         Preset(
             "debug",
             ModelConfig(**_DEBUG),
@@ -340,6 +384,19 @@ PRESETS: dict[str, Preset] = {
             TrainConfig(stage="plugin", **_DEBUG_TRAIN),
             "tiny touch-blind control of debug-p, for tests",
             base="debug",
+        ),
+        Preset(
+            "debug-rel",
+            ModelConfig(**_DEBUG, **_RELATIVE),
+            TrainConfig(**_DEBUG_TRAIN),
+            "tiny vision DECO predicting joint targets minus the state, for tests",
+        ),
+        Preset(
+            "debug-rel-p",
+            ModelConfig(**_DEBUG, **_PLUGIN, **_RELATIVE),
+            TrainConfig(stage="plugin", **_DEBUG_TRAIN),
+            "tiny DECO.p on debug-rel, for tests",
+            base="debug-rel",
         ),
         Preset(
             "debug-cs",

@@ -17,6 +17,7 @@ OBS_TACTILE = "observation.tactile"  # prefix: observation.tactile.<sensor>, flo
 TASK_INDEX = "task_index"  # int64 []
 OBS_IMAGE_TOKENS = "observation.image_tokens"  # float32 [L_img, D]: a frozen trunk's cached image tokens
 ACTION = "action"  # float32 [T, A]
+ACTION_RELATIVE = "action.relative"  # statistics entry: actions minus the chunk's starting state
 ACTION_IS_PAD = "action_is_pad"  # bool [T]: True where the chunk ran past the episode's end
 
 CAMERAS = ("left", "right")  # binocular head cameras, in DECO-50 file order (_color_0, _color_1)
@@ -140,6 +141,10 @@ INSPIRE_HAND = PadLayout(name="inspire", pads=_inspire_pads(), max_raw=4095)
 #        same network, parameters and steps, nothing felt), to measure what touch itself buys.
 TactileScale = Literal["max", "log", "zero"]
 TACTILE_SCALES: tuple[str, ...] = get_args(TactileScale)
+# What the network's actions are: the joint targets themselves (the paper's), or the targets minus the
+# state observed at the chunk's start, added back at inference (openpi's delta actions).
+ActionFrame = Literal["absolute", "state"]
+ACTION_FRAMES: tuple[str, ...] = get_args(ActionFrame)
 assert INSPIRE_HAND.num_taxels == 1062 and INSPIRE_HAND.num_pads == 17
 
 PAD_LAYOUTS: dict[str, PadLayout] = {INSPIRE_HAND.name: INSPIRE_HAND}

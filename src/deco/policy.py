@@ -79,7 +79,12 @@ class DecoPolicy(nn.Module):
         self.tactile_sensors = tuple(tactile_sensors) if cfg.uses_tactile else ()
         taxel_sensors = self.tactile_sensors if cfg.tactile in ("taxels", "coupled") else ()
         self.normalizer = Normalizer(
-            stats, cfg.state_dim, cfg.action_dim, taxel_sensors, tactile_scale=cfg.tactile_scale
+            stats,
+            cfg.state_dim,
+            cfg.action_dim,
+            taxel_sensors,
+            tactile_scale=cfg.tactile_scale,
+            action_frame=cfg.action_frame,
         )
         self.num_steps = num_steps
         self.schedule_kind = schedule
@@ -158,7 +163,9 @@ class DecoPolicy(nn.Module):
     ) -> tuple[Tensor, dict[str, Tensor]]:
         """Flow-matching loss of a batch. `noise` [B, T, A] and `t` [B] may be given (the trainer draws
         them per global batch so that results do not depend on the number of processes)."""
-        actions = self.normalizer.normalize_action(batch[ACTION].to(self.device).float())  # [B, T, A]
+        actions = self.normalizer.normalize_action(
+            batch[ACTION].to(self.device).float(), batch.get(OBS_STATE)
+        )  # [B, T, A]
         b = actions.shape[0]
         if noise is None:
             noise = torch.randn(actions.shape, generator=generator, device=self.device)
@@ -210,7 +217,7 @@ class DecoPolicy(nn.Module):
 
     def predict_action_chunk(self, batch: Mapping[str, Tensor], **kw: Any) -> Tensor:
         """De-normalised action chunk [B, T, A]."""
-        return self.normalizer.unnormalize_action(self.sample_chunk(batch, **kw))
+        return self.normalizer.unnormalize_action(self.sample_chunk(batch, **kw), batch.get(OBS_STATE))
 
     # ---- checkpoints --------------------------------------------------------------------------------
     @classmethod

@@ -30,6 +30,7 @@ except ImportError:  # Windows has none: exports into the cache are then not ser
 from deco.backends import require
 from deco.backends.onnx_export import ENCODE_FILE, ONNX_FORMAT, ONNX_VERSION, SPEC_FILE, VELOCITY_FILE
 from deco.config import model_config_from_dict
+from deco.constants import OBS_STATE
 from deco.data.normalize import Normalizer
 from deco.flow import make_noise
 from deco.policy import check_policy_args
@@ -114,6 +115,7 @@ class OnnxPolicy:
             self.cfg.action_dim,
             taxel_sensors,
             tactile_scale=self.cfg.tactile_scale,
+            action_frame=self.cfg.action_frame,
         )
         self.times = [float(t) for t in spec["schedule"]]  # float32 values, as DecoPolicy.schedule()
         self.encode_inputs: list[dict[str, Any]] = spec["encode"]["inputs"]
@@ -196,7 +198,10 @@ class OnnxPolicy:
 
     def predict_action_chunk(self, batch: Mapping[str, Any], **kw: Any) -> torch.Tensor:
         """De-normalised action chunk [B, T, A] (float32, CPU)."""
-        return self.normalizer.unnormalize_action(self.sample_chunk(batch, **kw))
+        state = batch.get(OBS_STATE)
+        return self.normalizer.unnormalize_action(
+            self.sample_chunk(batch, **kw), None if state is None else torch.as_tensor(state)
+        )
 
 
 # ---- the export cache --------------------------------------------------------------------------------

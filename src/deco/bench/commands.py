@@ -16,6 +16,17 @@ FAMILIES: dict[str, dict[str, str]] = {
         "DP.t": "sim-small-dp-t",
         "ACT": "sim-small-act",
     },
+    # sim-small with the DECO policies predicting actions relative to the state; the baselines as in sim-small
+    "sim-small-rel": {
+        "DECO": "sim-small-rel",
+        "DECO.p": "sim-small-rel-p",
+        "DECO.p-blind": "sim-small-rel-p-blind",
+        "DECO.ds": "sim-small-rel-ds",
+        "DECO.cs": "sim-small-rel-cs",
+        "DP": "sim-small-dp",
+        "DP.t": "sim-small-dp-t",
+        "ACT": "sim-small-act",
+    },
     "paper": {
         "DECO": "deco",
         "DECO.p": "deco-p",
@@ -68,7 +79,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--family",
         choices=sorted(FAMILIES),
         default=None,
-        help="preset family: sim-small on a CPU (default), paper with --device cuda, debug for tests",
+        help="preset family: sim-small on a CPU (default), sim-small-rel (its DECO policies predicting actions "
+        "relative to the state), paper with --device cuda, debug for tests",
     )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     p.add_argument("--demos", type=int, default=None, help="demonstrations per task (default 40)")

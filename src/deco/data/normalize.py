@@ -6,7 +6,8 @@ Statistics come from `deco stats` (see `deco.data.stats`) as a JSON-able dict ke
                            "q01": [...], "q99": [...], "count": N},
      "action": {...},
      "observation.tactile.left": {"max": float, "min": float, ...},
-     "observation.tactile.right": {...}}
+     "observation.tactile.right": {...},
+     "action.relative": {... [A] ..., "horizon": T}}   (only for action_frame="state")
 
 The normaliser is built once from those statistics, checked against the features a model expects, and
 applied on the model's device, so training and inference share exactly one code path.
@@ -19,7 +20,17 @@ from typing import Any, Literal
 
 import torch
 
-from deco.constants import ACTION, INSPIRE_HAND, OBS_STATE, OBS_TACTILE, TACTILE_SCALES, TactileScale
+from deco.constants import (
+    ACTION,
+    ACTION_FRAMES,
+    ACTION_RELATIVE,
+    INSPIRE_HAND,
+    OBS_STATE,
+    OBS_TACTILE,
+    TACTILE_SCALES,
+    ActionFrame,
+    TactileScale,
+)
 
 NormMode = Literal["mean_std", "min_max"]
 _EPS = 1e-8
@@ -46,6 +57,9 @@ class Normalizer(torch.nn.Module):
 
     mean_std: (x - mean) / std (std clamped to >= 1e-8), as in every shipped reference config.
     min_max:  2 (x - min) / (max - min) - 1, into [-1, 1].
+    Actions:  with action_frame="state" the network's actions are the targets minus the state observed at
+              the chunk's start (openpi's delta actions), normalised by the statistics of those
+              differences over the chunk's horizon ("action.relative"); the state is added back after.
     Tactile:  x / max per sensor, clamped to [0, 1] (the DECO-50 recipe); or, with tactile_scale="log",
               log1p(x) / log1p(max), which keeps light contact far from zero when firm grasps saturate
               the sensor (raw readings are counts >= 0); "zero" reads nothing (the touch-blind control).
@@ -59,8 +73,17 @@ class Normalizer(torch.nn.Module):
         tactile_sensors: Sequence[str] = (),
         mode: NormMode = "mean_std",
         tactile_scale: TactileScale = "max",
+        action_frame: ActionFrame = "absolute",
     ) -> None:
         super().__init__()
+        if action_frame not in ACTION_FRAMES:
+            raise ValueError(f"unknown action frame {action_frame!r}; choose one of {ACTION_FRAMES}")
+        if action_frame == "state" and state_dim != action_dim:
+            raise ValueError(
+                f"action_frame='state' adds the state to the actions: state_dim ({state_dim}) must equal "
+                f"action_dim ({action_dim})"
+            )
+        self.action_frame = action_frame
         if mode not in ("mean_std", "min_max"):
             raise ValueError(f"unknown normalisation mode {mode!r}; choose 'mean_std' or 'min_max'")
         if tactile_scale not in TACTILE_SCALES:
@@ -68,7 +91,8 @@ class Normalizer(torch.nn.Module):
         self.mode = mode
         self.tactile_scale = tactile_scale
         self.tactile_sensors = tuple(tactile_sensors)
-        for feature, dim, name in ((OBS_STATE, state_dim, "state"), (ACTION, action_dim, "action")):
+        action_feature = ACTION_RELATIVE if action_frame == "state" else ACTION
+        for feature, dim, name in ((OBS_STATE, state_dim, "state"), (action_feature, action_dim, "action")):
             if dim == 0:  # a model without state conditioning needs no state statistics
                 continue
             if mode == "mean_std":
@@ -98,11 +122,29 @@ class Normalizer(torch.nn.Module):
     def normalize_state(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.state_loc) / self.state_scale
 
-    def normalize_action(self, a: torch.Tensor) -> torch.Tensor:
+    def normalize_action(self, a: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        """Raw actions [B, T, A] into the network's space; `state` [B, S] is the raw state observed at the
+        chunk's start (needed with action_frame="state")."""
+        if self.action_frame == "state":
+            a = a - self._chunk_start(state, a).unsqueeze(-2)
         return (a - self.action_loc) / self.action_scale
 
-    def unnormalize_action(self, a: torch.Tensor) -> torch.Tensor:
-        return a * self.action_scale + self.action_loc
+    def unnormalize_action(self, a: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        """The network's actions [B, T, A] back to raw joint targets (the inverse of `normalize_action`)."""
+        out = a * self.action_scale + self.action_loc
+        if self.action_frame == "state":
+            out = out + self._chunk_start(state, a).unsqueeze(-2)
+        return out
+
+    def _chunk_start(self, state: torch.Tensor | None, a: torch.Tensor) -> torch.Tensor:
+        if state is None:
+            raise ValueError("action_frame='state': the actions are relative to the state, pass the state")
+        state = state.to(a.device, a.dtype)
+        if state.dim() == 3:  # [B, H, S]: an observation history, the chunk starts at its last frame
+            state = state[:, -1]
+        if state.shape[0] != a.shape[0] or state.shape[-1] != a.shape[-1]:
+            raise ValueError(f"state {list(state.shape)} does not fit actions {list(a.shape)}")
+        return state
 
     def scale_tactile(self, sensor: str, x: torch.Tensor) -> torch.Tensor:
         i = self.tactile_sensors.index(sensor)

@@ -3,9 +3,11 @@
     {"observation.state": {"mean", "std", "min", "max", "q01", "q99": [S], "count": N},
      "action": {... [A] ...},
      "observation.tactile.<s>": {"max": float, "min": float, "count": N},
+     "action.relative": {... [A] ..., "horizon": T},   (with relative_horizon=T: see below)
      "num_episodes": E, "num_frames": N, "task_names": [...], "task_indices": [...], "skipped": [...]}
 
-std is the population standard deviation. Quantiles are exact (numpy's linear interpolation over all
+"action.relative" is over every pair of a frame t and an action t + k of its chunk (0 <= k < T, inside the
+episode): action[t + k] - state[t], what a policy with action_frame="state" predicts. std is the population standard deviation. Quantiles are exact (numpy's linear interpolation over all
 frames): state and action are small enough to hold (28 floats each per frame), and taxels need only
 their extremes, which stream.
 """
@@ -23,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from deco.constants import ACTION, OBS_STATE, tactile_key
+from deco.constants import ACTION, ACTION_RELATIVE, OBS_STATE, tactile_key
 from deco.data.errors import DatasetError
 from deco.data.source import EpisodeSource
 
@@ -59,10 +61,22 @@ def _vector_stats(x: np.ndarray) -> dict[str, Any]:
     }
 
 
+def relative_actions(state: np.ndarray, action: np.ndarray, horizon: int) -> np.ndarray:
+    """[sum over t of min(horizon, N - t), A]: action[t + k] - state[t] for every frame t and 0 <= k < horizon
+    inside the episode."""
+    n = len(state)
+    return np.concatenate([action[t : t + horizon] - state[t] for t in range(n)]) if n else action[:0]
+
+
 def compute_stats(
-    source: EpisodeSource, *, episodes: Sequence[int] | None = None, workers: int = 1
+    source: EpisodeSource,
+    *,
+    episodes: Sequence[int] | None = None,
+    workers: int = 1,
+    relative_horizon: int | None = None,
 ) -> dict[str, Any]:
-    """Statistics over `episodes` (default: all) of `source`, reading episodes in `workers` processes.
+    """Statistics over `episodes` (default: all) of `source`, reading episodes in `workers` processes;
+    with `relative_horizon` T also those of the actions relative to the chunk's starting state.
 
     With `source.skip_bad`, episodes that fail to load are left out and listed under "skipped".
     """
@@ -86,6 +100,16 @@ def compute_stats(
     stats: dict[str, Any] = {}
     for key in (OBS_STATE, ACTION):
         stats[key] = _vector_stats(np.concatenate([r[key] for _, r in good]))  # type: ignore[index]
+    if relative_horizon is not None:
+        if relative_horizon < 1:
+            raise ValueError(f"relative_horizon must be >= 1, got {relative_horizon}")
+        if source.state_dim != source.action_dim:
+            raise ValueError(
+                f"relative actions need state and action of one size, the dataset has {source.state_dim} "
+                f"and {source.action_dim}"
+            )
+        rel = [relative_actions(r[OBS_STATE], r[ACTION], relative_horizon) for _, r in good]  # type: ignore[index]
+        stats[ACTION_RELATIVE] = {**_vector_stats(np.concatenate(rel)), "horizon": int(relative_horizon)}
     frames = stats[OBS_STATE]["count"]
     for s in source.tactile_sensors:
         key = tactile_key(s)

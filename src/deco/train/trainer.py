@@ -32,7 +32,7 @@ from deco.checkpoint import (
     write_json,
 )
 from deco.config import ModelConfig, TrainConfig, to_dict
-from deco.constants import ACTION, ACTION_IS_PAD, tactile_key
+from deco.constants import ACTION, ACTION_IS_PAD, ACTION_RELATIVE, tactile_key
 from deco.flow import sample_time
 from deco.model import count_parameters, is_plugin_parameter, mark_trainable
 from deco.train.distributed import World, any_flag, barrier, broadcast_object, init_world, shutdown
@@ -144,8 +144,18 @@ class Trainer:
         stats = None
         if self.base_stats is not None:
             stats = dict(self.base_stats)  # the frozen base was trained with these: keep them
-        if stats is None or any(tactile_key(s) not in stats for s in src.tactile_sensors):
-            fresh = compute_stats(src, episodes=self.train_eps) if self.world.is_main else None
+        relative = getattr(mcfg, "action_frame", "absolute") == "state"  # the baselines' are absolute
+        if (
+            stats is None
+            or any(tactile_key(s) not in stats for s in src.tactile_sensors)
+            or (relative and ACTION_RELATIVE not in stats)
+        ):
+            horizon = mcfg.chunk_size if relative else None
+            fresh = (
+                compute_stats(src, episodes=self.train_eps, relative_horizon=horizon)
+                if self.world.is_main
+                else None
+            )
             fresh = broadcast_object(fresh, self.world)
             stats = {**fresh, **(stats or {})}
         self.stats = stats
@@ -158,6 +168,12 @@ class Trainer:
             base, base_cfg, base_stats = load_model(spec.init_from)
             self.base_hash = read_checkpoint_config(spec.init_from)["weights_sha256"]
             if self.cfg.stage == "plugin":
+                frame = base_cfg["model"].get("action_frame", "absolute")
+                if frame != getattr(mcfg, "action_frame", "absolute"):
+                    raise ValueError(
+                        f"{spec.init_from} predicts actions in frame {frame!r}, preset {spec.preset} in "
+                        f"{mcfg.action_frame!r}: a plug-in must keep its base's actions"
+                    )
                 missing, unexpected = model.load_state_dict(base.state_dict(), strict=False)
                 wrong = [k for k in missing if not is_plugin_parameter(k)]
                 if unexpected or wrong:
