@@ -380,3 +380,35 @@ def test_torch_compile_backend_is_compiled_at_load_and_matches_eager(checkpoints
     dp = make_policy(build_network(get_preset("debug-dp").model), identity_stats())
     with pytest.raises(ValueError, match="torch backend"):
         compile_sampler(dp)
+
+
+def test_relative_actions_export_and_match_torch(tmp_path):
+    """action_frame="state": the exported policy adds the observed state back as DecoPolicy does."""
+    from deco.constants import ACTION_RELATIVE
+
+    stats = varied_stats()
+    stats[ACTION_RELATIVE] = {**stats["action"], "horizon": get_preset("debug-rel").model.chunk_size}
+    torch.manual_seed(2)
+    ckpt = save_checkpoint(
+        tmp_path / "rel",
+        wake(DECO(get_preset("debug-rel").model), 2),
+        stats=stats,
+        preset="debug-rel",
+        data=DATA,
+        train={"num_steps": 5, "schedule": "shifted"},
+    )
+    assert main(["export", str(ckpt), "--format", "onnx", str(tmp_path / "export")]) == 0
+    torch_policy = DecoPolicy.from_checkpoint(ckpt)
+    ort_policy = OnnxPolicy(tmp_path / "export", threads=1)
+    assert ort_policy.cfg.action_frame == "state"
+    batch = _batch(torch_policy, 2, seed=3)
+    noise = torch.randn(2, torch_policy.cfg.chunk_size, torch_policy.cfg.action_dim)
+    with torch.inference_mode():
+        want = torch_policy.predict_action_chunk(batch, noise=noise)
+    got = ort_policy.predict_action_chunk(batch, noise=noise)
+    assert (got - want).abs().max() < TOLERANCE
+    # the chunk is the network's (de-normalised) relative actions plus the state the batch observed
+    norm = ort_policy.normalizer
+    relative = ort_policy.sample_chunk(batch, noise=noise) * norm.action_scale + norm.action_loc
+    torch.testing.assert_close(got - batch[OBS_STATE][:, None], relative)
+    assert batch[OBS_STATE].abs().max() > 0.5  # and that state is not nothing

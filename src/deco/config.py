@@ -216,7 +216,7 @@ _SMALL = dict(image_size=(72, 96), backbone="resnet18", dim=256, heads=4, depth=
 # DECO-Sim's pads saturate (4095) in power grasps, while a plug seating on its spring reads 40-240
 # counts: x / max would leave that signal in the bottom 1-6% of the input. The log keeps it in 45-66%.
 _SIM_TOUCH = dict(tactile_scale="log")
-# Joint targets minus the state at the chunk's start: a chunk's actions spread 1.4-3x less than the targets
+# Joint targets minus the state at the chunk's start: a chunk's actions spread 1.1-3.1x less than the targets
 # themselves on DECO-Sim's arms, and the network need not copy the state into them.
 _RELATIVE = dict(action_frame="state")
 _SMALL_TRAIN = dict(
