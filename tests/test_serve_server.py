@@ -260,7 +260,23 @@ def test_binds_to_loopback_by_default(server):
     info.value.close()  # an open HTTP response would hold the server's shutdown for close_timeout
 
 
-def test_deco_serve_command(ckpt, expected, tmp_path, capsys):
+def _drain(lines: queue.Queue) -> list[str]:
+    out = []
+    while True:
+        try:
+            out.append(lines.get(timeout=5))
+        except queue.Empty:
+            return out
+
+
+def _default_sigint() -> None:
+    # A shell without job control starts background commands with SIGINT ignored, and a Python started so
+    # keeps ignoring it: give the server the Ctrl-C of an interactive terminal whatever ran this test.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_deco_serve_command(stop, ckpt, expected, tmp_path, capsys):
     assert main(["serve", str(tmp_path / "missing")]) == 2
     assert "cannot load" in capsys.readouterr().err
     # --clamp-state needs the state's min and max, which this checkpoint's statistics lack
@@ -272,6 +288,7 @@ def test_deco_serve_command(ckpt, expected, tmp_path, capsys):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=_default_sigint,
     )
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(line) for line in proc.stderr], daemon=True).start()
@@ -285,8 +302,9 @@ def test_deco_serve_command(ckpt, expected, tmp_path, capsys):
         assert port is not None, "".join(log)
         with PolicyClient("127.0.0.1", port) as client:
             assert_same(client.infer(OBS[0])["actions"], expected[0])
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(stop)
         assert proc.wait(90) == 0  # a loaded CI machine can take a while to shut the process down
+        assert any("stopped" in line for line in _drain(lines))
     finally:
         if proc.poll() is None:
             proc.kill()

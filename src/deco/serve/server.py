@@ -27,10 +27,12 @@ connection that completes no message for `idle_timeout` seconds (a silent or sta
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hmac
 import http
 import logging
 import math
+import signal
 import threading
 import time
 from collections.abc import Sequence
@@ -183,10 +185,15 @@ class PolicyServer:
             self._prepare.shutdown(wait=True)
 
     def run(self) -> None:
-        """Serve until interrupted (Ctrl-C): the blocking entry point of `deco serve`."""
+        """Serve until interrupted (Ctrl-C) or terminated (SIGTERM: `kill`, systemd, `docker stop`), then
+        close the connections and the inference thread: the blocking entry point of `deco serve`."""
 
         async def main() -> None:
             await self.start()
+            task = asyncio.current_task()
+            # SIGTERM stops the server as Ctrl-C does (not on Windows, whose loops have no signal handlers)
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                asyncio.get_running_loop().add_signal_handler(signal.SIGTERM, task.cancel)  # type: ignore[union-attr]
             try:
                 await self.serve_forever()
             finally:
@@ -194,7 +201,7 @@ class PolicyServer:
 
         try:
             asyncio.run(main())
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, asyncio.CancelledError):
             log.info("stopped")
 
     def run_in_thread(self) -> ServerThread:
