@@ -112,13 +112,16 @@ def test_relative_vision_and_plugin_train_and_predict_targets_near_the_state(dat
         obs[f"observation.images.{name}"] = image
     for s in src.tactile_sensors:
         obs[f"observation.tactile.{s}"] = arrays[f"observation.tactile.{s}"][3]
-    noise = torch.zeros(1, policy.cfg.chunk_size, policy.cfg.action_dim)
-    chunk = rt.predict_batch([rt.to_batch(obs)], noise)[0]
-    # zero noise and an untrained-ish network: the chunk is the state plus the relative actions' mean, give
-    # or take what 3 steps learned; with absolute actions it would sit at the targets' mean instead
-    rel = np.asarray(stats[ACTION_RELATIVE]["std"])
-    assert np.abs(chunk - arrays[OBS_STATE][3]).max() < 10 * rel.max() + 1.0
-    moved = arrays[OBS_STATE][3] + 0.5
-    obs2 = dict(obs, **{OBS_STATE: moved})
-    chunk2 = rt.predict_batch([rt.to_batch(obs2)], noise)[0]
-    assert not np.allclose(chunk2, chunk)  # the state moves the targets with it
+    noise = torch.randn(
+        1, policy.cfg.chunk_size, policy.cfg.action_dim, generator=torch.Generator().manual_seed(0)
+    )
+    batch = rt.to_batch(obs)
+    chunk = rt.predict_batch([batch], noise)[0]
+    # the runtime's targets are the network's relative actions, de-normalised by the relative statistics,
+    # plus the state the observation carried
+    rel = stats[ACTION_RELATIVE]
+    with torch.inference_mode():
+        net = policy.sample_chunk(batch, noise=noise)[0]
+    want = net.numpy() * np.asarray(rel["std"]) + np.asarray(rel["mean"]) + arrays[OBS_STATE][3]
+    np.testing.assert_allclose(chunk, want, atol=1e-4)
+    assert np.abs(arrays[OBS_STATE][3]).max() > 0.01  # that state is far above the tolerance: not vacuous

@@ -78,11 +78,6 @@ class Normalizer(torch.nn.Module):
         super().__init__()
         if action_frame not in ACTION_FRAMES:
             raise ValueError(f"unknown action frame {action_frame!r}; choose one of {ACTION_FRAMES}")
-        if action_frame == "state" and state_dim != action_dim:
-            raise ValueError(
-                f"action_frame='state' adds the state to the actions: state_dim ({state_dim}) must equal "
-                f"action_dim ({action_dim})"
-            )
         self.action_frame = action_frame
         if mode not in ("mean_std", "min_max"):
             raise ValueError(f"unknown normalisation mode {mode!r}; choose 'mean_std' or 'min_max'")
