@@ -219,6 +219,9 @@ _SIM_TOUCH = dict(tactile_scale="log")
 # Joint targets minus the state at the chunk's start: a chunk's actions spread 1.1-3.1x less than the targets
 # themselves on DECO-Sim's arms, and the network need not copy the state into them.
 _RELATIVE = dict(action_frame="state")
+# The relative family's taxel MLP is half sim-small-p's width (256, not 512): its first layer (2124 taxels in)
+# is most of the adapter, and at 512 the adapter is 10.7% of the plug-in model, over the paper's 10%.
+_REL_TOUCH = dict(tactile_scale="log", tactile_hidden=256)
 _SMALL_TRAIN = dict(
     lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500, resize="resize"
 )
@@ -341,21 +344,21 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "sim-small-rel-p",
-            ModelConfig(**_SMALL, **_PLUGIN, **_SIM_TOUCH, **_RELATIVE),
+            ModelConfig(**_SMALL, **_PLUGIN, **_REL_TOUCH, **_RELATIVE),
             TrainConfig(stage="plugin", **_SMALL_TRAIN),
             "sim-small-p on sim-small-rel",
             base="sim-small-rel",
         ),
         Preset(
             "sim-small-rel-p-blind",
-            ModelConfig(**_SMALL, **_PLUGIN, tactile_scale="zero", **_RELATIVE),
+            ModelConfig(**_SMALL, **_PLUGIN, tactile_scale="zero", tactile_hidden=256, **_RELATIVE),
             TrainConfig(stage="plugin", **_SMALL_TRAIN),
             "sim-small-p-blind on sim-small-rel",
             base="sim-small-rel",
         ),
         Preset(
             "sim-small-rel-ds",
-            ModelConfig(**_SMALL, **_TAXELS, **_SIM_TOUCH, **_RELATIVE),
+            ModelConfig(**_SMALL, **_TAXELS, **_REL_TOUCH, **_RELATIVE),
             TrainConfig(stage="scratch", **_SMALL_TRAIN),
             "sim-small-ds predicting joint targets minus the observed state",
         ),
