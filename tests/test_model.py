@@ -33,6 +33,17 @@ def test_parameter_counts_match_the_paper_and_reference(name):
     assert (count_parameters(model), count_parameters(model, trainable_only=True)) == PAPER_COUNTS[name]
 
 
+@pytest.mark.parametrize("name", ["sim-small-rel-p", "sim-small-rel-p-blind"])
+def test_cpu_adapter_trains_under_a_tenth_of_the_plugin_model(name):
+    # The paper's plug-in claim: under 10% of the parameters. sim-small-p (taxel MLP 512 wide) is at 10.7%.
+    preset = get_preset(name)
+    model = DECO(preset.model)
+    mark_trainable(model, preset.train.stage)
+    total, trainable = count_parameters(model), count_parameters(model, trainable_only=True)
+    assert (total, trainable) == (24_658_830, 2_144_562)
+    assert trainable < 0.1 * total
+
+
 def test_config_validation_and_preset_lookup():
     with pytest.raises(ValueError, match="not divisible"):
         ModelConfig(dim=100, heads=8)
