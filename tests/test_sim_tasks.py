@@ -53,6 +53,30 @@ def test_pick_place_randomises_the_scene():
     assert np.ptp(np.stack(starts), axis=0)[[0, 1, 3, 4]].min() > 1e-3
 
 
+DRAWN = {
+    "pick_place": {"plate_x", "plate_y", "block_x", "block_y", "block_yaw"},
+    "lid_press": {"box_x", "box_y", "stop_stiffness"},
+    "plug_insert": {"socket_x", "socket_y", "seat_depth", "friction"},
+}
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_drawn_reports_what_the_reset_drew(task):
+    env = DecoSimEnv(task, render=False)
+    draws = []
+    for seed in (5, 6, 5):
+        env.reset(seed=seed)
+        draws.append(env.task.drawn(env.model))
+    assert set(draws[0]) == DRAWN[task]
+    assert draws[0] == draws[2]  # the same seed draws the same episode
+    assert all(draws[0][k] != draws[1][k] for k in DRAWN[task])
+    if task == "pick_place":  # the objects stand where the draw put them (they settle by a hair)
+        block = env.data.xpos[env.task.block]
+        assert abs(block[0] - draws[2]["block_x"]) < 2e-3 and abs(block[1] - draws[2]["block_y"]) < 2e-3
+    if task == "plug_insert":
+        assert env.model.dof_frictionloss[env.task.dadr] == draws[2]["friction"]
+
+
 @pytest.mark.parametrize(("task", "hidden"), [("lid_press", "stop_stiffness"), ("plug_insert", "seat_depth")])
 def test_hidden_parameters_vary_while_the_cameras_see_the_same(task, hidden):
     """The lid's stop and the plug's seat change per episode; placed alike, the scenes render alike."""
@@ -220,3 +244,33 @@ def test_expert_action_layout():
         obs, *_ = env.step(a)
     np.testing.assert_allclose(a[RIGHT_HAND_SLICE], HAND_FLAT, atol=1e-6)
     assert np.abs(a[RIGHT_ARM_SLICE] - obs["observation.state"][RIGHT_ARM_SLICE]).max() < 0.2
+
+
+def test_episode_conditions_splits_a_report_by_what_each_episode_drew(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    episodes = [
+        {"seed": s, "stages": ["pushed", "seated", "released"], "stages_reached": [ok, ok, ok], "failure": f}
+        for s, ok, f in ((0, True, None), (1, False, "timeout"), (2, False, "broken"))
+    ]
+    report = tmp_path / "eval_info.json"
+    report.write_text(json.dumps({"summary": {"task": "plug_insert", "successes": 1}, "episodes": episodes}))
+    script = Path(__file__).parents[1] / "benchmarks" / "episode_conditions.py"
+    out = tmp_path / "conditions.json"
+    run = subprocess.run([sys.executable, str(script), str(report), "--bins", "2", "--json", str(out)],
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    assert "1/3 successes" in run.stdout
+    rows = json.loads(out.read_text())["reports"][str(report)]
+    env = DecoSimEnv("plug_insert", render=False)
+    frictions = []
+    for seed in range(3):
+        env.reset(seed=seed)
+        frictions.append(env.task.drawn(env.model)["friction"])
+    by_friction = [r for r in rows if r["parameter"] == "friction"]
+    assert [r["range"][0] for r in by_friction][0] == pytest.approx(min(frictions))
+    assert sum(r["episodes"] for r in by_friction) == 3
+    assert sum(r["reached"]["released"] for r in by_friction) == 1
+    assert sum(sum(r["failures"].values()) for r in by_friction) == 2

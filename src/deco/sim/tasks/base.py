@@ -56,6 +56,10 @@ class Task:
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         """Randomise the initial state (objects' poses, properties) from `rng`."""
 
+    def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
+        """What the last `reset` drew: the episode's hidden and visible random parameters, by name."""
+        return {}
+
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Task mechanics that run once per control step (latches and the like)."""
 

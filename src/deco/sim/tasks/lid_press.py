@@ -126,6 +126,10 @@ class LidPress(Task):
         self._in_band = 0
         self._over = 0
 
+    def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
+        x, y = model.body_pos[self.box][:2]
+        return {"box_x": float(x), "box_y": float(y), "stop_stiffness": self.stop_stiffness}
+
     def depth_past_stop(self, data: mujoco.MjData) -> float:
         return max(0.0, float(-data.qpos[self.qadr]) - LID_TRAVEL)
 

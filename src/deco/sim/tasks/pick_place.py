@@ -58,8 +58,20 @@ class PickPlace(Task):
         self.plate_start = np.array([rng.uniform(*PLATE_START_X), rng.uniform(*PLATE_START_Y), PLATE_HALF[2]])
         block = np.array([rng.uniform(*BLOCK_START_X), rng.uniform(*BLOCK_START_Y), BLOCK_HALF[2]])
         set_free_pose(model, data, self.plate, self.plate_start)
-        set_free_pose(model, data, self.block, block, yaw=rng.uniform(-0.5, 0.5))
+        self.block_start = block
+        self.block_yaw = float(rng.uniform(-0.5, 0.5))
+        set_free_pose(model, data, self.block, block, yaw=self.block_yaw)
         self.block_rest_z = BLOCK_HALF[2]
+
+    def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
+        (px, py, _), (bx, by, _) = self.plate_start, self.block_start
+        return {
+            "plate_x": float(px),
+            "plate_y": float(py),
+            "block_x": float(bx),
+            "block_y": float(by),
+            "block_yaw": self.block_yaw,
+        }
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> TaskStatus:
         plate, block = data.xpos[self.plate], data.xpos[self.block]

@@ -109,6 +109,16 @@ class PlugInsert(Task):
         self.peak_force = 0.0
         self._over = 0
 
+    def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
+        x, y = model.body_pos[self.socket][:2]
+        friction = float(model.dof_frictionloss[self.dadr])
+        return {
+            "socket_x": float(x),
+            "socket_y": float(y),
+            "seat_depth": self.seat_depth,
+            "friction": friction,
+        }
+
     def seat_force(self, data: mujoco.MjData) -> float:
         """Force (N) the seat takes now: its spring's, beyond friction and weight."""
         return SEAT_STIFFNESS * max(0.0, self.travel(data) - self.seat_depth)
