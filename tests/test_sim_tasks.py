@@ -13,8 +13,9 @@ from deco.sim.experts import EXPERTS, make_expert
 from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert
 from deco.sim.experts.blind import SWEEP_SEED, blind_candidates, run_blind, sweep_blind
 from deco.sim.tasks import TASKS
-from deco.sim.tasks.lid_press import LATCH_FORCE, LID_TRAVEL, STOP_STIFFNESS
-from deco.sim.tasks.plug_insert import BREAK_FORCE, SEAT_STIFFNESS
+from deco.sim.tasks.lid_press import BOX_X, BOX_Y, LATCH_FORCE, LID_TRAVEL, STOP_STIFFNESS
+from deco.sim.tasks.pick_place import BLOCK_START_X, BLOCK_START_Y, PLATE_START_X, PLATE_START_Y
+from deco.sim.tasks.plug_insert import BREAK_FORCE, FRICTION, SEAT_DEPTH, SEAT_STIFFNESS, SOCKET_X, SOCKET_Y
 
 
 def _rollout(env, policy, seed):
@@ -73,8 +74,15 @@ def test_drawn_reports_what_the_reset_drew(task):
     if task == "pick_place":  # the objects stand where the draw put them (they settle by a hair)
         block = env.data.xpos[env.task.block]
         assert abs(block[0] - draws[2]["block_x"]) < 2e-3 and abs(block[1] - draws[2]["block_y"]) < 2e-3
-    if task == "plug_insert":
-        assert env.model.dof_frictionloss[env.task.dadr] == draws[2]["friction"]
+    ranges = {  # each draw inside the range its task module declares
+        "pick_place": {"plate_x": PLATE_START_X, "plate_y": PLATE_START_Y, "block_x": BLOCK_START_X,
+                       "block_y": BLOCK_START_Y, "block_yaw": (-0.5, 0.5)},
+        "lid_press": {"box_x": BOX_X, "box_y": BOX_Y, "stop_stiffness": STOP_STIFFNESS},
+        "plug_insert": {"socket_x": SOCKET_X, "socket_y": SOCKET_Y, "seat_depth": SEAT_DEPTH,
+                        "friction": FRICTION},
+    }[task]  # fmt: skip
+    for draw in draws:
+        assert all(lo <= draw[k] <= hi for k, (lo, hi) in ranges.items()), draw
 
 
 @pytest.mark.parametrize(("task", "hidden"), [("lid_press", "stop_stiffness"), ("plug_insert", "seat_depth")])
@@ -270,7 +278,8 @@ def test_episode_conditions_splits_a_report_by_what_each_episode_drew(tmp_path):
         env.reset(seed=seed)
         frictions.append(env.task.drawn(env.model)["friction"])
     by_friction = [r for r in rows if r["parameter"] == "friction"]
-    assert [r["range"][0] for r in by_friction][0] == pytest.approx(min(frictions))
+    assert by_friction[0]["range"][0] == pytest.approx(min(frictions))
+    assert by_friction[-1]["range"][1] == pytest.approx(max(frictions))
     assert sum(r["episodes"] for r in by_friction) == 3
     assert sum(r["reached"]["released"] for r in by_friction) == 1
     assert sum(sum(r["failures"].values()) for r in by_friction) == 2

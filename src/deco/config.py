@@ -221,7 +221,8 @@ _SIM_TOUCH = dict(tactile_scale="log")
 _RELATIVE = dict(action_frame="state")
 # The relative family's taxel MLP is half sim-small-p's width (256, not 512): its first layer (2124 taxels in)
 # is most of the adapter, and at 512 the adapter is 10.7% of the plug-in model, over the paper's 10%.
-_REL_TOUCH = dict(tactile_scale="log", tactile_hidden=256)
+_REL_TAXELS = dict(tactile_hidden=256)  # the adapter and its blind control alike
+_REL_TOUCH = dict(**_SIM_TOUCH, **_REL_TAXELS)
 _SMALL_TRAIN = dict(
     lr=3e-4, lr_min=1e-5, warmup_steps=100, batch_size=16, val_every=250, save_every=500, resize="resize"
 )
@@ -351,7 +352,7 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "sim-small-rel-p-blind",
-            ModelConfig(**_SMALL, **_PLUGIN, tactile_scale="zero", tactile_hidden=256, **_RELATIVE),
+            ModelConfig(**_SMALL, **_PLUGIN, tactile_scale="zero", **_REL_TAXELS, **_RELATIVE),
             TrainConfig(stage="plugin", **_SMALL_TRAIN),
             "sim-small-p-blind on sim-small-rel",
             base="sim-small-rel",
