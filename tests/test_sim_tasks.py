@@ -188,7 +188,7 @@ def test_lid_stop_is_sprung_so_touch_has_time_to_stop_the_press():
 
 def test_plug_breaks_when_pushed_past_its_seat():
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.046})
+    deep = make_expert(env, blind={"push_depth": 0.038})
     env.reset(seed=3)
     assert env.task.seat_depth < 0.026
     info = _rollout(env, deep, seed=3)
@@ -201,7 +201,7 @@ def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
     seat and the break lie several control steps of the expert's push, time for a policy that executes a
     few actions of each chunk to feel the seat and stop."""
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.046})
+    deep = make_expert(env, blind={"push_depth": 0.038})
     obs, _ = env.reset(seed=3)
     deep.reset()
     seat, steps = env.task.seat_depth, []

@@ -2,7 +2,11 @@
 
 With touch, the force while the plug slides is its friction; when the force rises clearly above that,
 the plug is pressing its sprung seat: the expert backs off a little, holds, and lets go. Blind, the push is a fixed
-depth below the first touch (`push_depth`, m): what a policy without touch can choose.
+depth below the approach point (`push_depth`, m): what a policy without touch can choose.
+
+The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
+millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
+the slow creep with nothing felt is short, as a person's would be.
 """
 
 from __future__ import annotations
@@ -17,13 +21,18 @@ from deco.sim.tasks.plug_insert import PlugInsert
 
 PUSH_STEP = 0.0004  # m per control step while pushing: 0.8 N per step more once on the seat
 SEAT_RISE = 2.0  # N above the sliding force that means "on the seat"
-MAX_PUSH = 0.05  # m below the first touch at most
+MAX_PUSH = 0.05  # m below the approach point at most
+# The palm site is this far below the cap's top when the pads first read the cap (measured with the expert's
+# push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
+FIRST_TOUCH = -0.002
+APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
 
 
 class PlugInsertExpert(ScriptedExpert):
     blind_grid: ClassVar[dict[str, tuple[float, ...]]] = {
-        # below the first touch, which is 12 mm above the cap: 12 mm .. 46 mm in 2 mm steps
-        "push_depth": tuple(round(0.012 + 0.002 * i, 3) for i in range(18)),
+        # below the approach point, which is APPROACH_CLEARANCE above the first touch: 4 mm .. 38 mm in 2 mm
+        # steps (the seats lie 4 .. 26 mm below the first touch)
+        "push_depth": tuple(round(0.004 + 0.002 * i, 3) for i in range(18)),
     }
 
     def script(self) -> Iterator[np.ndarray]:
@@ -31,7 +40,7 @@ class PlugInsertExpert(ScriptedExpert):
         d = self.env.data
         above = yield from self.approach_from_above(d.xpos[task.plug], task.cap_top(d))
         touch = above.copy()
-        touch[2] = task.cap_top(d) + 0.012
+        touch[2] = task.cap_top(d) + FIRST_TOUCH + APPROACH_CLEARANCE
         yield from self.move(15, right=(touch, PALM_DOWN))
         pos = touch.copy()
         if self.blind is None:
