@@ -1,0 +1,80 @@
+"""The first contact, the expert against DECO.p: what the right pads read and how fast the palm comes.
+
+    python results/learning-rel5kb/diag/first_touch.py RUN_DIR TASK SEED [SEED ...]
+    (RUN_DIR: runs/rel5kb/runs; TASK: plug_insert or lid_press)
+
+For each seed it rolls out the scripted expert, then DECO.p (its base at step 5000, 4 of 32 actions
+executed), and prints every control step from 3 before the first touch to 24 after it: the right hand's
+taxel sum, the force the expert reads from them (`hand_force`), the palm's height and its change over the
+last step, and how far the plug (or the lid) has travelled. Written to check why DECO.p stops short of deep seats
+(README, "`plug_insert`'s expert approach shortened").
+"""
+
+import sys
+
+import numpy as np
+import torch
+
+from deco.runtime import PolicyRuntime
+from deco.sim.env import DecoSimEnv
+from deco.sim.experts import make_expert
+from deco.sim.experts.base import hand_force
+
+
+def travel(env: DecoSimEnv) -> float:
+    """How far (m) the plug has been pushed in, or the lid pressed down."""
+    if env.task.name == "plug_insert":
+        return env.task.travel(env.data)
+    return -float(env.data.qpos[env.task.qadr])
+
+
+def rollout(env: DecoSimEnv, actor, seed: int) -> list[tuple]:
+    obs, info = env.reset(seed=seed)
+    actor.reset()
+    palm = env.model.site("right_palm").id
+    rows, z_prev = [], None
+    for t in range(env.task.max_steps):
+        z = float(env.data.site_xpos[palm][2])
+        taxels = float(np.asarray(obs["observation.tactile.right"]).sum())
+        dz = 0.0 if z_prev is None else z - z_prev
+        rows.append((t, taxels, hand_force(obs, "right"), z, dz, travel(env)))
+        z_prev = z
+        obs, _, terminated, truncated, info = env.step(actor.select_action(obs))
+        if terminated or truncated:
+            break
+    rows.append(info)
+    return rows
+
+
+def show(name: str, rows: list[tuple]) -> None:
+    info = rows.pop()
+    first = next((i for i, r in enumerate(rows) if r[1] > 0), None)
+    print(f"  {name}: {info['stages_reached']} {info.get('failure')} after {info['step']} steps")
+    if first is None:
+        print("    no touch")
+        return
+    for t, taxels, force, z, dz, moved in rows[max(0, first - 3) : first + 25]:
+        print(
+            f"    t={t:3d} taxel sum {taxels:6.0f} force {force:5.2f} N  palm z {z:.4f} "
+            f"({dz * 1000:+5.1f} mm/step)  travel {moved * 1000:5.1f} mm"
+        )
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    run, task = sys.argv[1], sys.argv[2]
+    policy = PolicyRuntime.from_checkpoint(
+        f"{run}/DECO/checkpoints/step_0005000", adapter=f"{run}/DECO.p/adapter", n_action_steps=4, seed=0
+    )
+    env = DecoSimEnv(task, image_size=(96, 128))
+    expert = make_expert(env)
+    for seed in map(int, sys.argv[3:]):
+        env.reset(seed=seed)
+        drawn = {k: round(v, 4) for k, v in env.task.drawn(env.model).items()}
+        print("seed", seed, drawn)
+        show("expert", rollout(env, expert, seed))
+        show("DECO.p", rollout(env, policy, seed))
+
+
+if __name__ == "__main__":
+    main()
