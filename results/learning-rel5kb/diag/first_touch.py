@@ -1,13 +1,14 @@
 """The first contact, the expert against DECO.p: what the right pads read and how fast the palm comes.
 
-    python results/learning-rel5kb/diag/first_touch.py RUN_DIR TASK SEED [SEED ...] [--brief]
+    python results/learning-rel5kb/diag/first_touch.py RUN_DIR TASK SEED [SEED ...] [--brief] [--zero-touch]
     (RUN_DIR: runs/rel5kb/runs; TASK: plug_insert or lid_press)
 
 For each seed it rolls out the scripted expert, then DECO.p (its base at step 5000, 4 of 32 actions
 executed), and prints every control step from 3 before the first touch to 24 after it: the right hand's
 taxel sum, the force the expert reads from them (`hand_force`), the palm's height and its change over the
 last step, and how far the plug (or the lid) has travelled; with --brief only the first touch: how fast the
-palm arrived, what the pads read, and for how many steps they kept reading. Written to check why DECO.p stops short of deep seats
+palm arrived, what the pads read, and for how many steps they kept reading; with --zero-touch DECO.p is
+given every taxel as zero (the printed readings are still the pads'). Written to check why DECO.p stops short of deep seats
 (README, "`plug_insert`'s expert approach shortened").
 """
 
@@ -29,7 +30,12 @@ def travel(env: DecoSimEnv) -> float:
     return -float(env.data.qpos[env.task.qadr])
 
 
-def rollout(env: DecoSimEnv, actor, seed: int) -> list[tuple]:
+def zero_touch(obs: dict) -> dict:
+    """The observation with every taxel read as zero (what DECO.p-blind was trained on)."""
+    return {k: np.zeros_like(v) if k.startswith("observation.tactile") else v for k, v in obs.items()}
+
+
+def rollout(env: DecoSimEnv, actor, seed: int, blind: bool = False) -> list[tuple]:
     obs, info = env.reset(seed=seed)
     actor.reset()
     palm = env.model.site("right_palm").id
@@ -40,7 +46,7 @@ def rollout(env: DecoSimEnv, actor, seed: int) -> list[tuple]:
         dz = 0.0 if z_prev is None else z - z_prev
         rows.append((t, taxels, hand_force(obs, "right"), z, dz, travel(env)))
         z_prev = z
-        obs, _, terminated, truncated, info = env.step(actor.select_action(obs))
+        obs, _, terminated, truncated, info = env.step(actor.select_action(zero_touch(obs) if blind else obs))
         if terminated or truncated:
             break
     rows.append(info)
@@ -70,8 +76,8 @@ def show(name: str, rows: list[tuple], brief: bool) -> None:
 
 def main() -> None:
     torch.set_num_threads(1)
-    brief = "--brief" in sys.argv
-    args = [a for a in sys.argv[1:] if a != "--brief"]
+    brief, blind = "--brief" in sys.argv, "--zero-touch" in sys.argv
+    args = [a for a in sys.argv[1:] if a not in ("--brief", "--zero-touch")]
     run, task = args[0], args[1]
     policy = PolicyRuntime.from_checkpoint(
         f"{run}/DECO/checkpoints/step_0005000", adapter=f"{run}/DECO.p/adapter", n_action_steps=4, seed=0
@@ -83,7 +89,9 @@ def main() -> None:
         drawn = {k: round(v, 4) for k, v in env.task.drawn(env.model).items()}
         print("seed", seed, drawn)
         show("expert", rollout(env, expert, seed), brief)
-        show("DECO.p", rollout(env, policy, seed), brief)
+        show(
+            "DECO.p, its taxels read as zero" if blind else "DECO.p", rollout(env, policy, seed, blind), brief
+        )
 
 
 if __name__ == "__main__":
