@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 import torch
+from eval_zero_touch import ZeroTouch  # this folder's script
 
 from deco.runtime import PolicyRuntime
 from deco.sim.env import DecoSimEnv
@@ -30,12 +31,7 @@ def travel(env: DecoSimEnv) -> float:
     return -float(env.data.qpos[env.task.qadr])
 
 
-def zero_touch(obs: dict) -> dict:
-    """The observation with every taxel read as zero (what DECO.p-blind was trained on)."""
-    return {k: np.zeros_like(v) if k.startswith("observation.tactile") else v for k, v in obs.items()}
-
-
-def rollout(env: DecoSimEnv, actor, seed: int, blind: bool = False) -> list[tuple]:
+def rollout(env: DecoSimEnv, actor, seed: int) -> list[tuple]:
     obs, info = env.reset(seed=seed)
     actor.reset()
     palm = env.model.site("right_palm").id
@@ -46,7 +42,7 @@ def rollout(env: DecoSimEnv, actor, seed: int, blind: bool = False) -> list[tupl
         dz = 0.0 if z_prev is None else z - z_prev
         rows.append((t, taxels, hand_force(obs, "right"), z, dz, travel(env)))
         z_prev = z
-        obs, _, terminated, truncated, info = env.step(actor.select_action(zero_touch(obs) if blind else obs))
+        obs, _, terminated, truncated, info = env.step(actor.select_action(obs))
         if terminated or truncated:
             break
     rows.append(info)
@@ -82,6 +78,8 @@ def main() -> None:
     policy = PolicyRuntime.from_checkpoint(
         f"{run}/DECO/checkpoints/step_0005000", adapter=f"{run}/DECO.p/adapter", n_action_steps=4, seed=0
     )
+    if blind:
+        policy = ZeroTouch(policy)
     env = DecoSimEnv(task, image_size=(96, 128))
     expert = make_expert(env)
     for seed in map(int, args[2:]):
@@ -89,9 +87,7 @@ def main() -> None:
         drawn = {k: round(v, 4) for k, v in env.task.drawn(env.model).items()}
         print("seed", seed, drawn)
         show("expert", rollout(env, expert, seed), brief)
-        show(
-            "DECO.p, its taxels read as zero" if blind else "DECO.p", rollout(env, policy, seed, blind), brief
-        )
+        show("DECO.p, its taxels read as zero" if blind else "DECO.p", rollout(env, policy, seed), brief)
 
 
 if __name__ == "__main__":
