@@ -44,6 +44,36 @@ def test_cells_pull_in_what_they_need():
         select_cells(recipe, ["eval:DP:*"])
     with pytest.raises(ValueError, match="not in the recipe"):
         Recipe(policies=(PolicySpec("DECO.p", "debug-p", 1, base="DECO"),))
+    # The touch-hidden control: on the strongly tactile tasks only, after the policy's training.
+    hidden = replace(recipe, tasks=("pick_place", "lid_press"), touch_hidden=("DECO.p",))
+    assert select_cells(hidden, ["eval-hidden:*"]) == [
+        "record:pick_place",
+        "record:lid_press",
+        "train:DECO",
+        "train:DECO.p",
+        "eval-hidden:DECO.p:lid_press",
+    ]
+    with pytest.raises(ValueError, match="touch_hidden names 'DECO.q'"):
+        replace(recipe, touch_hidden=("DECO.q",))
+
+
+def test_touch_hidden_defaults_to_the_adapters_and_refuses_policies_that_read_no_touch():
+    parse = build_parser().parse_args
+    recipe = make_recipe(
+        parse(["bench", "learning", *TINY, "--policies", "DECO", "DECO.p", "DECO.p@1", "DP.t"])
+    )
+    assert recipe.touch_hidden == ("DECO.p", "DECO.p@1")
+    recipe = make_recipe(
+        parse(["bench", "learning", *TINY, "--policies", "DECO", "DECO.p", "--touch-hidden"])
+    )
+    assert recipe.touch_hidden == ()
+    args = ["bench", "learning", *TINY, "--policies", "DECO", "DECO.p-blind", "DP.t", "--touch-hidden"]
+    assert make_recipe(parse([*args, "DP.t"])).touch_hidden == ("DP.t",)
+    for blind in ("DECO", "DECO.p-blind"):
+        with pytest.raises(ValueError, match=f"{blind}.*read no touch"):
+            make_recipe(parse([*args, blind]))
+    with pytest.raises(ValueError, match="not among the recipe's policies"):
+        make_recipe(parse([*args, "ACT"]))
 
 
 def test_replicates_are_named_by_their_seed_and_train_after_their_base():
@@ -117,7 +147,13 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     args = ["bench", "learning", "--out", str(out), *TINY, "--policies", "DECO.p@1", "DECO", "DECO.p"]
     assert main(args) == 0
     results = json.loads((out / "results.json").read_text())
-    assert [r["policy"] for r in results["rows"]] == ["DECO", "DECO.p", "DECO.p@1"]
+    assert [r["policy"] for r in results["rows"]] == [
+        "DECO",
+        "DECO.p",
+        "DECO.p, touch hidden",
+        "DECO.p@1",
+        "DECO.p@1, touch hidden",
+    ]
     rows = {(r["policy"], r["task"]): r for r in results["rows"]}
     for r in rows.values():
         assert r["eval"]["episodes"] == 1 and 0 <= r["eval"]["successes"] <= 1
@@ -150,10 +186,16 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     assert adapters[0]["adapter_sha256"] != adapters[1]["adapter_sha256"]  # the seed reached the training
     # How the evaluation ran (episodes side by side, the default) is recorded in its cell, not in the recipe.
     assert json.loads((out / "cells" / "eval__DECO__lid_press.json").read_text())["batch"] == 8
+    # The control with the taxels hidden from the adapter ran as its own cell, into its own folder.
+    hidden = json.loads((out / "cells" / "eval-hidden__DECO.p__lid_press.json").read_text())
+    assert hidden["hide_touch"] is True
+    info = json.loads((out / "evals" / "DECO.p-touch-hidden" / "lid_press" / "eval_info.json").read_text())
+    assert info["hide_touch"] is True and info["policy"] == "DECO.p"
+    assert "| DECO.p, touch hidden | `lid_press` |" in table
     # Everything is cached: a second run redoes nothing; --list says so.
     capsys.readouterr()
     assert main(args) == 0
-    assert capsys.readouterr().out.count("done before, kept") == 7
+    assert capsys.readouterr().out.count("done before, kept") == 9
     assert main([*args, "--list"]) == 0
     assert all(line.startswith("done") for line in capsys.readouterr().out.splitlines())
     # A policy trained with one seed is not taken for another.

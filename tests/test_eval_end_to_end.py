@@ -58,6 +58,9 @@ def test_record_train_eval(tmp_path):
     assert info["noise_scale"] == 1.0
     with pytest.raises(SystemExit, match="noise_scale must be"):
         main([*args, "--n-videos", "0", "--out", str(report), "--noise-scale", "-1"])
+    assert info["hide_touch"] is False
+    with pytest.raises(SystemExit, match="reads no tactile sensor"):  # a vision policy has no touch to hide
+        main([*args, "--n-videos", "0", "--out", str(report), "--hide-touch"])
     # ACT's temporal ensemble, as `deco serve` offers it: a chunk every step
     ensembled = tmp_path / "eval_ensembled"
     te = ["--temporal-ensemble-coeff", "0.01"]

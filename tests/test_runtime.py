@@ -181,6 +181,24 @@ def test_plugin_adapter_scales_taxels_like_training(ckpt, tmp_path):
         policy.predict_action_chunk({k: v for k, v in obs.items() if k != tactile_key("right")})
 
 
+def test_hide_touch_gives_the_network_zero_taxels_and_nothing_else(ckpt, tmp_path):
+    adapter = make_adapter(ckpt, tmp_path / "adapter")
+    hidden = PolicyRuntime.from_checkpoint(ckpt, adapter, hide_touch=True)
+    seeing = PolicyRuntime.from_checkpoint(ckpt, adapter)
+    obs = make_obs(tactile=True)
+    zeros = {**obs, **{tactile_key(s): np.zeros(1062, np.uint16) for s in ("left", "right")}}
+    noise = torch.randn(8, 28, generator=torch.Generator().manual_seed(2))
+    chunk = hidden.predict_action_chunk(obs, noise=noise)
+    np.testing.assert_array_equal(chunk, seeing.predict_action_chunk(zeros, noise=noise))
+    assert np.abs(chunk - seeing.predict_action_chunk(obs, noise=noise)).max() > 1e-4
+    assert hidden.metadata["hide_touch"] is True and seeing.metadata["hide_touch"] is False
+    assert hidden.session().hide_touch
+    with pytest.raises(ObservationError, match="missing key 'observation.tactile.right'"):  # still checked
+        hidden.predict_action_chunk({k: v for k, v in obs.items() if k != tactile_key("right")})
+    with pytest.raises(ValueError, match="reads no tactile sensor"):
+        PolicyRuntime.from_checkpoint(ckpt, hide_touch=True)
+
+
 def test_seeded_sampling_is_reproducible_and_reset_rewinds(ckpt):
     a, b = PolicyRuntime.from_checkpoint(ckpt, seed=3), PolicyRuntime.from_checkpoint(ckpt, seed=3)
     obs = make_obs()

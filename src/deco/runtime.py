@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from deco.baselines.policies import load_policy
-from deco.constants import FPS, OBS_STATE, TASK_INDEX
+from deco.constants import FPS, OBS_STATE, OBS_TACTILE, TASK_INDEX
 from deco.data.transforms import check_resize_mode, prepare_image
 from deco.observation import Feature, ObservationError, observation_features
 from deco.policy import DecoPolicy
@@ -147,6 +147,7 @@ class PolicyRuntime:
         range_tolerance: float | None = RANGE_TOLERANCE,
         clamp_state: bool = False,
         noise_scale: float = 1.0,
+        hide_touch: bool = False,
     ) -> None:
         cfg = net.cfg
         if cfg.prompt_dim:
@@ -190,6 +191,11 @@ class PolicyRuntime:
         self.noise_scale = float(noise_scale)
         self.adapter_sha256 = adapter_sha256
         self.features = observation_features(net)
+        # Every tactile reading replaced by zeros before the network sees it (after the checks): the control
+        # that tells whether a tactile policy's behaviour needs what the pads read at run time.
+        self._hidden = tuple(k for k in self.features if k.startswith(OBS_TACTILE)) if hide_touch else ()
+        if hide_touch and not self._hidden:
+            raise ValueError("hide_touch: this policy reads no tactile sensor, so there is no touch to hide")
         self.range_tolerance = range_tolerance
         self._bounds = (
             state_bounds(net.normalizer.stats, cfg.state_dim, range_tolerance)
@@ -226,6 +232,7 @@ class PolicyRuntime:
         num_steps: int | None = None,
         clamp_state: bool = False,
         noise_scale: float = 1.0,
+        hide_touch: bool = False,
     ) -> PolicyRuntime:
         """Load a checkpoint directory (and optionally a plug-in adapter directory on top).
 
@@ -236,7 +243,7 @@ class PolicyRuntime:
         num_steps overrides the checkpoint's sampler steps (DECO's Euler, DP's DDIM) on the torch backends.
         clamp_state clamps each observed state to the dataset's per-dimension [min, max] before the network
         sees it (after the range check). noise_scale multiplies the sampler's starting noise (see
-        draw_noise)."""
+        draw_noise). hide_touch gives the network every tactile reading as zeros (a tactile policy only)."""
         from deco.backends import EXPORTED_BACKENDS, check_backend
         from deco.backends.runners import exported_policy
         from deco.checkpoint import read_json
@@ -276,12 +283,18 @@ class PolicyRuntime:
             range_tolerance=range_tolerance,
             clamp_state=clamp_state,
             noise_scale=noise_scale,
+            hide_touch=hide_touch,
         )
 
     @property
     def clamp_state(self) -> bool:
         """Whether observed states are clamped to the dataset's range before the network sees them."""
         return self._state_range is not None
+
+    @property
+    def hide_touch(self) -> bool:
+        """Whether the network is given every tactile reading as zeros."""
+        return bool(self._hidden)
 
     def session(self) -> PolicyRuntime:
         """A runtime sharing this one's network and settings, with a fresh queue and its own random stream
@@ -330,6 +343,8 @@ class PolicyRuntime:
                 vec = np.array(value, dtype=np.float32)
                 if key == OBS_STATE and self._state_range is not None:
                     vec = np.clip(vec, *self._state_range)
+                elif key in self._hidden:
+                    vec = np.zeros_like(vec)
                 batch[key] = torch.from_numpy(vec)[None]  # [1, n]
             else:
                 batch[key] = torch.tensor([int(np.asarray(value).reshape(()))], dtype=torch.int64)  # [1]
@@ -457,6 +472,7 @@ class PolicyRuntime:
             "temporal_ensemble_coeff": self.temporal_ensemble_coeff,
             "clamp_state": self.clamp_state,
             "noise_scale": self.noise_scale,
+            "hide_touch": self.hide_touch,
         }
 
 

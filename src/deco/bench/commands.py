@@ -82,6 +82,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="preset family: sim-small on a CPU (default), sim-small-rel (its DECO policies predicting actions "
         "relative to the state), paper with --device cuda, debug for tests",
     )
+    p.add_argument(
+        "--touch-hidden",
+        nargs="*",
+        default=None,
+        metavar="POLICY",
+        help="tactile policies evaluated once more on the strongly tactile tasks with every taxel given to "
+        "them as zero, rows 'POLICY, touch hidden' (default: DECO.p and its replicates; no names: none)",
+    )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     p.add_argument("--demos", type=int, default=None, help="demonstrations per task (default 40)")
     p.add_argument(
@@ -119,7 +127,23 @@ def make_recipe(args: argparse.Namespace):
         policies = select_policies(policies, args.policies)
     if args.steps is not None:
         policies = [replace(p, steps=max(1, args.steps // 2) if p.base else args.steps) for p in policies]
-    changes = {"policies": tuple(policies)}
+    if args.touch_hidden is None:  # what the adapter's gain rests on: touch read at run time, or not
+        hidden = [p.name for p in policies if p.name.partition("@")[0] == "DECO.p"]
+    else:
+        hidden = list(dict.fromkeys(args.touch_hidden))
+        names = [p.name for p in policies]
+        unknown = [n for n in hidden if n not in names]
+        if unknown:
+            raise ValueError(f"--touch-hidden {unknown}: not among the recipe's policies {names}")
+        from deco.config import get_preset
+
+        presets = {p.name: get_preset(p.preset).model for p in policies}
+        blind = [n for n in hidden if presets[n].tactile == "none" or presets[n].tactile_scale == "zero"]
+        if blind:
+            raise ValueError(
+                f"--touch-hidden {blind}: these policies read no touch, there is nothing to hide"
+            )
+    changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
     for key in ("demos", "eval_episodes"):

@@ -3,7 +3,9 @@
 For every task it records expert demonstrations into one multi-task dataset (the task index is each
 policy's task condition, as the paper trains per scenario), trains each policy of the recipe on it
 (DECO vision; DECO.p on that frozen base, and its touch-blind control DECO.p-blind; DECO.ds and DECO.cs
-from scratch; the DP, DP.t and ACT baselines), evaluates every policy on every task on unseen seeds and writes `results.json`,
+from scratch; the DP, DP.t and ACT baselines), evaluates every policy on every task on unseen seeds (and the adapter once more on the strongly tactile
+tasks with every taxel hidden from it, the control that says whether its gain is touch read at run time)
+and writes `results.json`,
 `results.md` (success, Wilson 95% interval, per-stage counts, trainable parameters, CPU time) and
 `results.png`.
 
@@ -67,11 +69,18 @@ class Recipe:
         )
     )
     device: str = "cpu"
+    # Tactile policies evaluated a second time on the strongly tactile tasks with every taxel given to them
+    # as zero (the simulator's pads still read as usual): a gain over the vision policy that survives this
+    # is not touch read at run time. Rows "NAME, touch hidden"; cells eval-hidden:NAME:TASK.
+    touch_hidden: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         names = [p.name for p in self.policies]
         if len(set(names)) != len(names):
             raise ValueError(f"policy names must be unique, got {names}")
+        for name in self.touch_hidden:
+            if name not in names:
+                raise ValueError(f"touch_hidden names {name!r}, which is not in the recipe: {names}")
         for p in self.policies:
             if p.base is not None and p.base not in names:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
@@ -96,11 +105,23 @@ class Interrupted(RuntimeError):
     """A training cell was stopped by SIGINT/SIGTERM: its checkpoint is kept, the benchmark stops."""
 
 
+HIDDEN = "touch hidden"  # the row label's suffix of an evaluation with the taxels hidden from the policy
+
+
+def strongly_tactile(tasks: tuple[str, ...]) -> tuple[str, ...]:
+    """The tasks among `tasks` that only touch can solve (`Task.touch == "strong"`)."""
+    from deco.sim.tasks import get_task
+
+    return tuple(t for t in tasks if get_task(t).touch == "strong")
+
+
 def cell_names(recipe: Recipe) -> list[str]:
     """Every cell of the recipe, in the order they run."""
     cells = [f"record:{t}" for t in recipe.tasks]
     cells += [f"train:{p.name}" for p in recipe.policies]
     cells += [f"eval:{p.name}:{t}" for p in recipe.policies for t in recipe.tasks]
+    hidden_tasks = strongly_tactile(recipe.tasks) if recipe.touch_hidden else ()
+    cells += [f"eval-hidden:{n}:{t}" for n in recipe.touch_hidden for t in hidden_tasks]
     return cells
 
 
@@ -122,7 +143,7 @@ def select_cells(recipe: Recipe, patterns: list[str] | None) -> list[str]:
         need = set()
         for c in chosen:
             kind, *rest = c.split(":")
-            if kind == "eval":
+            if kind in ("eval", "eval-hidden"):
                 need.add(f"train:{rest[0]}")
             if kind == "train":
                 need.update(f"record:{t}" for t in recipe.tasks)
@@ -150,8 +171,8 @@ class LearningBenchmark:
     def run_dir(self, policy: str) -> Path:
         return self.out / "runs" / policy
 
-    def eval_dir(self, policy: str, task: str) -> Path:
-        return self.out / "evals" / policy / task
+    def eval_dir(self, policy: str, task: str, hide_touch: bool = False) -> Path:
+        return self.out / "evals" / (f"{policy}-touch-hidden" if hide_touch else policy) / task
 
     def _done(self, cell: str) -> Path:
         return self.out / "cells" / (cell.replace(":", "__") + ".json")
@@ -169,7 +190,7 @@ class LearningBenchmark:
         self.out.mkdir(parents=True, exist_ok=True)
         # What every cell shares must not change between runs into one folder; policies may be added.
         recipe_file = self.out / "recipe.json"
-        shared = {k: v for k, v in _recipe_json(self.recipe).items() if k != "policies"}
+        shared = {k: v for k, v in _recipe_json(self.recipe).items() if k not in ("policies", "touch_hidden")}
         if recipe_file.is_file() and json.loads(recipe_file.read_text()) != shared:
             raise ValueError(
                 f"{self.out} holds a benchmark run with another recipe ({recipe_file}: "
@@ -205,7 +226,7 @@ class LearningBenchmark:
                 elif kind == "train":
                     result = self.train(rest[0])
                 else:
-                    result = self.evaluate(rest[0], rest[1])
+                    result = self.evaluate(rest[0], rest[1], hide_touch=kind == "eval-hidden")
             except Interrupted:  # only a training cell stops this way, keeping its checkpoint
                 self._add_time_before(rest[0], time.time() - t0, _cpu_seconds() - c0)
                 raise
@@ -299,7 +320,7 @@ class LearningBenchmark:
             "resumed": resume,
         }
 
-    def evaluate(self, name: str, task: str) -> dict:
+    def evaluate(self, name: str, task: str, hide_touch: bool = False) -> dict:
         from deco.eval.report import summarize, write_report
         from deco.eval.rollout import checkpoint_policy, run_episodes
 
@@ -307,9 +328,13 @@ class LearningBenchmark:
         base = trained["base_checkpoint"] or trained["checkpoint"]
         adapter = trained["adapter"]
         factory = functools.partial(
-            checkpoint_policy, base, adapter, n_action_steps=self.recipe.n_action_steps
+            checkpoint_policy,
+            base,
+            adapter,
+            n_action_steps=self.recipe.n_action_steps,
+            hide_touch=hide_touch,
         )
-        out = self.eval_dir(name, task)
+        out = self.eval_dir(name, task, hide_touch)
         results = run_episodes(
             factory,
             task,
@@ -320,37 +345,48 @@ class LearningBenchmark:
             image_size=self.recipe.image_size,
             batch_size=self.eval_batch,
         )
-        extra = {"policy": name, "checkpoint": base, "adapter": adapter, "batch": self.eval_batch}
+        extra = {
+            "policy": name,
+            "checkpoint": base,
+            "adapter": adapter,
+            "batch": self.eval_batch,
+            "hide_touch": hide_touch,
+        }
         write_report(results, out, task=task, extra=extra)
         summary = {k: v for k, v in summarize(results, task).items() if k != "table"}
         line = f"{summary['successes']}/{summary['episodes']} successes"
-        return {"line": line, **summary, "batch": self.eval_batch}
+        return {"line": line, **summary, "batch": self.eval_batch, "hide_touch": hide_touch}
 
     # ---- results -----------------------------------------------------------------------------------
     def write_results(self) -> dict:
         rows = []
+        hidden_tasks = strongly_tactile(self.recipe.tasks) if self.recipe.touch_hidden else ()
+        evals = []  # each policy's rows, then its rows with the touch hidden
         for p in self.recipe.policies:
+            evals += [(p, "eval", p.name, t) for t in self.recipe.tasks]
+            if p.name in self.recipe.touch_hidden:
+                evals += [(p, "eval-hidden", f"{p.name}, {HIDDEN}", t) for t in hidden_tasks]
+        for p, kind, label, t in evals:
             trained = self.result(f"train:{p.name}")
             cpu = trained["cpu_s"] if trained else None
             if trained and p.base and self.result(f"train:{p.base}"):
                 cpu_base = self.result(f"train:{p.base}")["cpu_s"]
             else:
                 cpu_base = None
-            for t in self.recipe.tasks:
-                ev = self.result(f"eval:{p.name}:{t}")
-                rows.append(
-                    {
-                        "policy": p.name,
-                        "preset": p.preset,
-                        "task": t,
-                        "trainable_params": trained["params_trainable"] if trained else None,
-                        "total_params": trained["params_total"] if trained else None,
-                        "train_steps": p.steps,
-                        "train_cpu_s": cpu,
-                        "base_train_cpu_s": cpu_base,
-                        "eval": ev,
-                    }
-                )
+            ev = self.result(f"{kind}:{p.name}:{t}")
+            rows.append(
+                {
+                    "policy": label,
+                    "preset": p.preset,
+                    "task": t,
+                    "trainable_params": trained["params_trainable"] if trained else None,
+                    "total_params": trained["params_total"] if trained else None,
+                    "train_steps": p.steps,
+                    "train_cpu_s": cpu,
+                    "base_train_cpu_s": cpu_base,
+                    "eval": ev,
+                }
+            )
         record = {t: self.result(f"record:{t}") for t in self.recipe.tasks}
         results = {
             "recipe": _recipe_json(self.recipe),

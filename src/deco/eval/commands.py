@@ -80,6 +80,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "it (off by default, and in `deco bench learning`)",
     )
     p.add_argument(
+        "--hide-touch",
+        action="store_true",
+        help="give a tactile policy every taxel as zero (the simulator's pads still read as usual): does its "
+        "behaviour need what it feels at run time? (`deco bench learning` evaluates DECO.p so as well)",
+    )
+    p.add_argument(
         "--backend",
         default="torch",
         choices=BACKENDS,
@@ -162,6 +168,7 @@ def _eval(args: argparse.Namespace) -> int:
         clamp_state=args.clamp_state,
         noise_scale=args.noise_scale,
         temporal_ensemble_coeff=args.temporal_ensemble_coeff,
+        hide_touch=args.hide_touch,
     )
     try:  # check the overrides here, once, not in every worker after the episodes began
         if (
@@ -170,6 +177,7 @@ def _eval(args: argparse.Namespace) -> int:
             or args.clamp_state
             or args.noise_scale != 1.0
             or args.temporal_ensemble_coeff is not None
+            or args.hide_touch
         ):
             factory(None)
     except ValueError as err:
@@ -197,6 +205,7 @@ def _eval(args: argparse.Namespace) -> int:
         "clamp_state": args.clamp_state,
         "noise_scale": args.noise_scale,
         "temporal_ensemble_coeff": args.temporal_ensemble_coeff,
+        "hide_touch": args.hide_touch,
         "image_size": list(args.image_size),
         "workers": args.workers,
         "batch": args.batch,

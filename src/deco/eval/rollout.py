@@ -83,6 +83,7 @@ def checkpoint_policy(
     clamp_state: bool = False,
     noise_scale: float = 1.0,
     temporal_ensemble_coeff: float | None = None,
+    hide_touch: bool = False,
 ) -> PolicyLike:
     """A checkpoint's PolicyRuntime as a policy (picklable as a `functools.partial` of the arguments before
     `env`): `threads` torch threads in this process (None leaves them), the rest as
@@ -104,6 +105,7 @@ def checkpoint_policy(
         clamp_state=clamp_state,
         noise_scale=noise_scale,
         temporal_ensemble_coeff=temporal_ensemble_coeff,
+        hide_touch=hide_touch,
     )
 
 
