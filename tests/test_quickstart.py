@@ -34,7 +34,9 @@ def test_quickstart_pipeline_at_toy_size_through_the_cli(tmp_path):
         assert piece in report, piece
     data = json.loads((out / "report.json").read_text())
     rows = {r["policy"]: r for r in data["rows"]}
-    assert set(rows) == {"DECO", "DECO.p"} and rows["DECO"]["eval"]["episodes"] == 1
+    # with the control that says whether the adapter's gain is touch read at run time
+    assert set(rows) == {"DECO", "DECO.p", "DECO.p, touch hidden"} and rows["DECO"]["eval"]["episodes"] == 1
+    assert "| DECO.p, touch hidden | `lid_press` |" in report
     assert rows["DECO.p"]["trainable_params"] < rows["DECO.p"]["total_params"]
     assert (out / "loss_DECO.png").is_file() and (
         out / "runs" / "DECO.p" / "adapter" / "adapter.safetensors"
@@ -42,7 +44,7 @@ def test_quickstart_pipeline_at_toy_size_through_the_cli(tmp_path):
     assert list((out / "evals" / "DECO.p" / "lid_press" / "videos").glob("*.mp4"))
     # Run again: every step is kept, nothing is redone.
     again = _quickstart(out)
-    assert again.returncode == 0 and again.stdout.count("done before, kept") == 5
+    assert again.returncode == 0 and again.stdout.count("done before, kept") == 6
 
 
 def test_interrupted_quickstart_stops_as_a_whole_and_resumes(tmp_path):

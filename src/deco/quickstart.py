@@ -21,7 +21,12 @@ from pathlib import Path
 from deco.bench.learning import TASKS, Recipe
 
 # The benchmark's own DECO and DECO.p cells, so a quickstart run is a part of `deco bench learning`.
-QUICK = Recipe(tasks=TASKS, policies=tuple(p for p in Recipe().policies if p.name in ("DECO", "DECO.p")))
+# DECO.p is evaluated once more with its taxels hidden on the strongly tactile tasks: whether its gain is touch.
+QUICK = Recipe(
+    tasks=TASKS,
+    policies=tuple(p for p in Recipe().policies if p.name in ("DECO", "DECO.p")),
+    touch_hidden=("DECO.p",),
+)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -132,6 +137,10 @@ def write_report(bench, results: dict) -> Path:
         "## Closed-loop success",
         "",
         results_table(results),
+        f"Rows \"{plug.name}, touch hidden\": the same {plug.name} given every taxel as zero at run time, on the "
+        "strongly tactile tasks. Where it does as well as with touch, its gain over "
+        f"{base.name} is not touch read at run time.",
+        "",
         "## Inference latency (one action chunk, this CPU)",
         "",
         "| policy | median | p90 |",
