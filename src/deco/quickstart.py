@@ -137,7 +137,7 @@ def write_report(bench, results: dict) -> Path:
         "## Closed-loop success",
         "",
         results_table(results),
-        f"Rows \"{plug.name}, touch hidden\": the same {plug.name} given every taxel as zero at run time, on the "
+        f'Rows "{plug.name}, touch hidden": the same {plug.name} given every taxel as zero at run time, on the '
         "strongly tactile tasks. Where it does as well as with touch, its gain over "
         f"{base.name} is not touch read at run time.",
         "",
