@@ -53,7 +53,7 @@ def test_cells_pull_in_what_they_need():
         "train:DECO.p",
         "eval-hidden:DECO.p:lid_press",
     ]
-    with pytest.raises(ValueError, match="touch_hidden names 'DECO.q'"):
+    with pytest.raises(ValueError, match=r"touch_hidden names \['DECO.q'\]"):
         replace(recipe, touch_hidden=("DECO.q",))
 
 
@@ -74,6 +74,8 @@ def test_touch_hidden_defaults_to_the_adapters_and_refuses_policies_that_read_no
             make_recipe(parse([*args, blind]))
     with pytest.raises(ValueError, match="not among the recipe's policies"):
         make_recipe(parse([*args, "ACT"]))
+    with pytest.raises(ValueError, match="read no touch"):  # the Recipe itself refuses, not only the CLI
+        Recipe(policies=(PolicySpec("DECO", "debug", 2),), touch_hidden=("DECO",))
 
 
 def test_replicates_are_named_by_their_seed_and_train_after_their_base():

@@ -129,20 +129,8 @@ def make_recipe(args: argparse.Namespace):
         policies = [replace(p, steps=max(1, args.steps // 2) if p.base else args.steps) for p in policies]
     if args.touch_hidden is None:  # what the adapter's gain rests on: touch read at run time, or not
         hidden = [p.name for p in policies if p.name.partition("@")[0] == "DECO.p"]
-    else:
+    else:  # the Recipe checks them
         hidden = list(dict.fromkeys(args.touch_hidden))
-        names = [p.name for p in policies]
-        unknown = [n for n in hidden if n not in names]
-        if unknown:
-            raise ValueError(f"--touch-hidden {unknown}: not among the recipe's policies {names}")
-        from deco.config import get_preset
-
-        presets = {p.name: get_preset(p.preset).model for p in policies}
-        blind = [n for n in hidden if presets[n].tactile == "none" or presets[n].tactile_scale == "zero"]
-        if blind:
-            raise ValueError(
-                f"--touch-hidden {blind}: these policies read no touch, there is nothing to hide"
-            )
     changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)

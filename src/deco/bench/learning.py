@@ -78,9 +78,20 @@ class Recipe:
         names = [p.name for p in self.policies]
         if len(set(names)) != len(names):
             raise ValueError(f"policy names must be unique, got {names}")
-        for name in self.touch_hidden:
-            if name not in names:
-                raise ValueError(f"touch_hidden names {name!r}, which is not in the recipe: {names}")
+        unknown = [n for n in self.touch_hidden if n not in names]
+        if unknown:
+            raise ValueError(f"touch_hidden names {unknown}, not among the recipe's policies {names}")
+        if self.touch_hidden:
+            from deco.config import get_preset
+
+            models = {
+                p.name: get_preset(p.preset).model for p in self.policies if p.name in self.touch_hidden
+            }
+            blind = [n for n, m in models.items() if m.tactile == "none" or m.tactile_scale == "zero"]
+            if blind:
+                raise ValueError(
+                    f"touch_hidden {blind}: these policies read no touch, there is nothing to hide"
+                )
         for p in self.policies:
             if p.base is not None and p.base not in names:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
@@ -108,11 +119,15 @@ class Interrupted(RuntimeError):
 HIDDEN = "touch hidden"  # the row label's suffix of an evaluation with the taxels hidden from the policy
 
 
-def strongly_tactile(tasks: tuple[str, ...]) -> tuple[str, ...]:
-    """The tasks among `tasks` that only touch can solve (`Task.touch == "strong"`)."""
+def hidden_evals(recipe: Recipe) -> list[tuple[str, str]]:
+    """(policy, task) of every evaluation with the touch hidden: the recipe's `touch_hidden` policies on its
+    strongly tactile tasks (`Task.touch == "strong"`)."""
+    if not recipe.touch_hidden:
+        return []
     from deco.sim.tasks import get_task
 
-    return tuple(t for t in tasks if get_task(t).touch == "strong")
+    strong = [t for t in recipe.tasks if get_task(t).touch == "strong"]
+    return [(n, t) for n in recipe.touch_hidden for t in strong]
 
 
 def cell_names(recipe: Recipe) -> list[str]:
@@ -120,8 +135,7 @@ def cell_names(recipe: Recipe) -> list[str]:
     cells = [f"record:{t}" for t in recipe.tasks]
     cells += [f"train:{p.name}" for p in recipe.policies]
     cells += [f"eval:{p.name}:{t}" for p in recipe.policies for t in recipe.tasks]
-    hidden_tasks = strongly_tactile(recipe.tasks) if recipe.touch_hidden else ()
-    cells += [f"eval-hidden:{n}:{t}" for n in recipe.touch_hidden for t in hidden_tasks]
+    cells += [f"eval-hidden:{n}:{t}" for n, t in hidden_evals(recipe)]
     return cells
 
 
@@ -360,33 +374,32 @@ class LearningBenchmark:
     # ---- results -----------------------------------------------------------------------------------
     def write_results(self) -> dict:
         rows = []
-        hidden_tasks = strongly_tactile(self.recipe.tasks) if self.recipe.touch_hidden else ()
-        evals = []  # each policy's rows, then its rows with the touch hidden
         for p in self.recipe.policies:
-            evals += [(p, "eval", p.name, t) for t in self.recipe.tasks]
-            if p.name in self.recipe.touch_hidden:
-                evals += [(p, "eval-hidden", f"{p.name}, {HIDDEN}", t) for t in hidden_tasks]
-        for p, kind, label, t in evals:
             trained = self.result(f"train:{p.name}")
             cpu = trained["cpu_s"] if trained else None
             if trained and p.base and self.result(f"train:{p.base}"):
                 cpu_base = self.result(f"train:{p.base}")["cpu_s"]
             else:
                 cpu_base = None
-            ev = self.result(f"{kind}:{p.name}:{t}")
-            rows.append(
-                {
-                    "policy": label,
-                    "preset": p.preset,
-                    "task": t,
-                    "trainable_params": trained["params_trainable"] if trained else None,
-                    "total_params": trained["params_total"] if trained else None,
-                    "train_steps": p.steps,
-                    "train_cpu_s": cpu,
-                    "base_train_cpu_s": cpu_base,
-                    "eval": ev,
-                }
-            )
+            # the policy's rows, then its rows with the touch hidden
+            evals = [("eval", p.name, t) for t in self.recipe.tasks]
+            evals += [
+                ("eval-hidden", f"{n}, {HIDDEN}", t) for n, t in hidden_evals(self.recipe) if n == p.name
+            ]
+            for kind, label, t in evals:
+                rows.append(
+                    {
+                        "policy": label,
+                        "preset": p.preset,
+                        "task": t,
+                        "trainable_params": trained["params_trainable"] if trained else None,
+                        "total_params": trained["params_total"] if trained else None,
+                        "train_steps": p.steps,
+                        "train_cpu_s": cpu,
+                        "base_train_cpu_s": cpu_base,
+                        "eval": self.result(f"{kind}:{p.name}:{t}"),
+                    }
+                )
         record = {t: self.result(f"record:{t}") for t in self.recipe.tasks}
         results = {
             "recipe": _recipe_json(self.recipe),
