@@ -4,12 +4,9 @@ With touch, the force while the plug slides is its friction; when the force rise
 the plug is pressing its sprung seat: the expert backs off a little, holds, and lets go. Blind, the push is a fixed
 depth below the approach point (`push_depth`, m): what a policy without touch can choose.
 
-The cap's height is visible and the same in every episode. The expert brings the palm quickly to
-GUARD_CLEARANCE above where the pads meet it, then descends at a steady GUARD_STEP until the pads first feel
-the cap, and only then goes on at the pushing speed. The quick motion ends well clear of the cap, so a
-policy that stops it a few millimetres late still meets the cap at the guarded speed, not at the quick
-motion's; and the change of speed at the cap is one the pads announce. Blind, the guarded descent ends
-where the pads would first read the cap (the same height in every episode).
+The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
+millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
+the slow creep with nothing felt is short, as a person's would be.
 """
 
 from __future__ import annotations
@@ -28,55 +25,34 @@ MAX_PUSH = 0.05  # m below the approach point at most
 # The palm site is this far below the cap's top when the pads first read the cap (measured with the expert's
 # push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
 FIRST_TOUCH = -0.002
-GUARD_CLEARANCE = 0.015  # m above the first touch where the quick approach ends
-GUARD_STEP = 0.001  # m per control step of the guarded descent to the cap
+APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
 
 
 class PlugInsertExpert(ScriptedExpert):
     blind_grid: ClassVar[dict[str, tuple[float, ...]]] = {
-        # below the first touch: 0 .. 34 mm in 2 mm steps (the seats lie 4 .. 26 mm below it)
-        "push_depth": tuple(round(0.002 * i, 3) for i in range(18)),
+        # below the approach point, which is APPROACH_CLEARANCE above the first touch: 4 mm .. 38 mm in 2 mm
+        # steps (the seats lie 4 .. 26 mm below the first touch)
+        "push_depth": tuple(round(0.004 + 0.002 * i, 3) for i in range(18)),
     }
 
     def script(self) -> Iterator[np.ndarray]:
         task: PlugInsert = self.env.task
         d = self.env.data
         above = yield from self.approach_from_above(d.xpos[task.plug], task.cap_top(d))
-        guard = above.copy()
-        guard[2] = task.cap_top(d) + FIRST_TOUCH + GUARD_CLEARANCE
-        yield from self.move(15, right=(guard, PALM_DOWN))
-        pos = guard.copy()
+        touch = above.copy()
+        touch[2] = task.cap_top(d) + FIRST_TOUCH + APPROACH_CLEARANCE
+        yield from self.move(15, right=(touch, PALM_DOWN))
+        pos = touch.copy()
         if self.blind is None:
-            yield from self._descend_until_touch(pos)
             yield from self._push_by_touch(pos)
         else:
-            touch = pos.copy()
-            touch[2] -= GUARD_CLEARANCE
-            steps = int(round(GUARD_CLEARANCE / GUARD_STEP))
-            yield from self._glide(steps, pos, touch)
-            goal = touch.copy()
+            goal = pos.copy()
             goal[2] -= self.blind["push_depth"]
             steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
             yield from self.move(steps, right=(goal, PALM_DOWN))
         yield from self.hold(3)
         yield from self.move(15, right=(above, PALM_DOWN))
         yield from self.hold(60)
-
-    def _glide(self, steps: int, pos: np.ndarray, goal: np.ndarray) -> Iterator[np.ndarray]:
-        """Move the palm to `goal` at constant speed, `steps` control steps; `pos` follows it."""
-        start = pos.copy()
-        for k in range(1, steps + 1):
-            pos[:] = start + (goal - start) * (k / steps)
-            yield from self.move(1, right=(pos, PALM_DOWN))
-
-    def _descend_until_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
-        """Descend at GUARD_STEP until the pads read the cap (at most twice the clearance)."""
-        start = pos[2]
-        while start - pos[2] < 2 * GUARD_CLEARANCE:
-            pos[2] -= GUARD_STEP
-            yield from self.move(1, right=(pos, PALM_DOWN))
-            if hand_force(self.obs, "right") > 0.0:
-                return
 
     def _push_by_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
         sliding: list[float] = []
