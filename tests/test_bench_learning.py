@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -167,10 +168,12 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     table = (out / "results.md").read_text()
     assert "| DECO.p | `lid_press` |" in table
     header, _, *body = table.splitlines()
-    assert "mean steps" in header and "steps slowed" in header
+    assert "mean steps" in header and "steps slowed" in header and "first touch" in header
     for line in body:  # every evaluation reports the share of steps the simulator's joint-speed limit slowed
         cells = [c.strip() for c in line.strip("|").split("|")]
-        assert len(cells) == 9 and cells[6].endswith("%") and 0 <= float(cells[6][:-1]) <= 100
+        assert len(cells) == 10 and cells[6].endswith("%") and 0 <= float(cells[6][:-1]) <= 100
+        # and how the hands met the lid: a median speed and peak force, or that they never touched it
+        assert cells[7] == "no touch" or re.fullmatch(r"\d+\.\d mm/step, peak \d+\.\d N", cells[7]), cells[7]
     trained = {
         n: json.loads((out / "cells" / f"train__{n}.json").read_text())
         for n in ("DECO", "DECO.p", "DECO.p@1")

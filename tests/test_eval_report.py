@@ -50,6 +50,39 @@ def test_summary_counts_the_episodes_the_joint_speed_limit_slowed():
     assert "| joint targets slowed to the servos' speed | 1/2 episodes, 4 steps | 50.0% |" in s["table"]
 
 
+def test_summary_gives_the_first_touch_and_peak_pad_force_medians():
+    from dataclasses import replace
+
+    touch = {"hand": "right", "step": 50}
+    results = [
+        replace(
+            _result(0, 3, None),
+            first_touch={**touch, "speed": 0.4, "force": 0.6},
+            peak_pad_force={"left": 0.0, "right": 3.0},
+        ),
+        replace(
+            _result(1, 1, "broken"),
+            first_touch={**touch, "speed": 6.0, "force": 5.0},
+            peak_pad_force={"left": 9.0, "right": 17.0},
+        ),
+        replace(_result(2, 0, "timeout"), peak_pad_force={"left": 0.0, "right": 0.0}),  # never touched
+    ]
+    c = summarize(results, "t")["contact"]
+    assert c["touched_episodes"] == 2
+    assert c["first_touch_speed_median"] == pytest.approx(3.2) and c[
+        "first_touch_force_median"
+    ] == pytest.approx(2.8)
+    assert c["peak_pad_force_median"] == 3.0 and c["peak_pad_force_max"] == 17.0
+    table = summarize(results, "t")["table"]
+    assert (
+        "| first touch (either hand) | 2/3 episodes | median palm speed 3.20 mm/step, pads read 2.80 N |"
+        in table
+    )
+    assert "| peak pad force (either hand) | median 3.0 N, max 17.0 N |" in table
+    # Results from a simulator that reports no contact (or written before it did): no contact entry.
+    assert "contact" not in summarize([_result(0, 3, None)], "t")
+
+
 def test_stages_are_counted_from_their_own_conditions():
     # pick_place-like: the block was knocked upward (stage 2 held) while the plate never moved (stage 1 did
     # not); the cumulative stage is 0. Counted from its own condition, stage 2 is reached and stage 1 is not.

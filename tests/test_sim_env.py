@@ -134,6 +134,39 @@ def test_the_experts_never_meet_the_joint_speed_limit():
         assert info["rate_limited_steps"] == 0, task
 
 
+def test_first_touch_and_peak_pad_force_follow_the_pads():
+    """The env reports the step, hand, palm speed and force of the pads' first reading, and each hand's peak
+    force, as the observations' taxels give them; the plug_insert expert arrives under 1 mm per step."""
+    from deco.sim.experts import make_expert
+    from deco.sim.tactile import pad_force
+
+    e = DecoSimEnv("plug_insert", render=False)
+    obs, info = e.reset(seed=3)
+    assert info["first_touch"] is None and info["peak_pad_force"] == {"left": 0.0, "right": 0.0}
+    expert = make_expert(e)
+    expert.reset()
+    palm = e.model.site("right_palm").id
+    first, peaks, done = None, {"left": 0.0, "right": 0.0}, False
+    while not done:
+        before = e.data.site_xpos[palm].copy()
+        obs, _, terminated, truncated, info = e.step(expert.select_action(obs))
+        done = terminated or truncated
+        for side in peaks:
+            peaks[side] = max(peaks[side], pad_force(obs[tactile_key(side)]))
+        if first is None and pad_force(obs[tactile_key("right")]) > 0:
+            first = (info["step"], 1000 * float(np.linalg.norm(e.data.site_xpos[palm] - before)))
+            assert info["first_touch"]["step"] == first[0]
+        elif first is None:
+            assert info["first_touch"] is None
+    assert info["success"]
+    touch = info["first_touch"]
+    assert touch["hand"] == "right" and touch["step"] == first[0] and touch["force"] > 0
+    assert touch["speed"] == pytest.approx(first[1]) and 0.1 < touch["speed"] < 1.0
+    assert info["peak_pad_force"] == pytest.approx(peaks) and 2.0 < peaks["right"] < 5.0
+    _, info = e.reset(seed=4)
+    assert info["first_touch"] is None and info["peak_pad_force"] == {"left": 0.0, "right": 0.0}
+
+
 def test_registry_holds_real_tasks_and_suggests_names():
     assert set(TASKS) == {"pick_place", "lid_press", "plug_insert"}
     assert sorted(t.task_index for t in TASKS.values()) == [0, 1, 2]

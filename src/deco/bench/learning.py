@@ -451,7 +451,10 @@ def _pct(x: float) -> str:
 
 # The results table's columns. "mean steps" is the mean episode length (a success ends an episode, so a
 # policy that slams a part home shows few steps); "steps slowed" is the share of all steps at which
-# DECO-Sim slowed a joint target that moved faster than its servos allow (deco.sim.robot.MAX_JOINT_SPEED).
+# DECO-Sim slowed a joint target that moved faster than its servos allow (deco.sim.robot.MAX_JOINT_SPEED);
+# "first touch" is the median over the episodes of how far the touching hand's palm moved over the control
+# step that brought its pads' first reading (a touch-guided stop needs a slow arrival: the scripted experts
+# arrive at under 1 mm/step), with the median peak force the pads read.
 TABLE_COLUMNS = (
     "policy",
     "task",
@@ -460,11 +463,21 @@ TABLE_COLUMNS = (
     "stages reached",
     "mean steps",
     "steps slowed",
+    "first touch",
     "trainable params",
     "train CPU",
 )
-TABLE_ALIGN = ("left", "left", "left", "left", "left", "right", "right", "right", "right")
+TABLE_ALIGN = ("left", "left", "left", "left", "left", "right", "right", "right", "right", "right")
 _ALIGN = {"left": "---", "right": "---:"}
+
+
+def _first_touch(contact: dict | None) -> str:
+    """The "first touch" cell: blank for evaluations made before the simulator reported contact."""
+    if contact is None:
+        return ""
+    if not contact["touched_episodes"]:
+        return "no touch"
+    return f"{contact['first_touch_speed_median']:.1f} mm/step, peak {contact['peak_pad_force_median']:.1f} N"
 
 
 def results_table(results: dict) -> str:
@@ -473,7 +486,7 @@ def results_table(results: dict) -> str:
     for r in results["rows"]:
         ev = r["eval"]
         if ev is None:
-            cells = ["not run", "", "", "", ""]
+            cells = ["not run", "", "", "", "", ""]
         else:
             lo, hi = ev["ci95"]
             stages = ", ".join(f"{s['name']} {s['reached']}" for s in ev["per_stage"])
@@ -486,6 +499,7 @@ def results_table(results: dict) -> str:
                 stages,
                 f"{ev['mean_steps']:.0f}",
                 "" if slowed is None else f"{100 * slowed / max(steps, 1):.1f}%",
+                _first_touch(ev.get("contact")),
             ]
         params = f"{r['trainable_params']:,}" if r["trainable_params"] is not None else ""
         cpu = f"{r['train_cpu_s'] / 60:.0f} min" if r["train_cpu_s"] is not None else ""

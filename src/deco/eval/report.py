@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import math
+import statistics
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -58,8 +59,31 @@ def summarize(results: Sequence[EpisodeResult], task: str) -> dict[str, Any]:
         "rate_limited_episodes": sum(r.rate_limited_steps > 0 for r in results),
         "mean_seconds": sum(r.seconds for r in results) / n if n else 0.0,
     }
+    contact = summarize_contact(results)
+    if contact is not None:
+        summary["contact"] = contact
     summary["table"] = format_table(summary)
     return summary
+
+
+def summarize_contact(results: Sequence[EpisodeResult]) -> dict[str, Any] | None:
+    """How the hands met things: medians over the episodes of the first touch's palm speed and force, and of
+    each episode's peak pad force (largest over both hands). None when the simulator reported neither."""
+    if not any(r.peak_pad_force for r in results):
+        return None
+    touched = [r.first_touch for r in results if r.first_touch is not None]
+    peaks = [max(r.peak_pad_force.values()) for r in results if r.peak_pad_force]
+
+    def median(values: list[float]) -> float | None:
+        return float(statistics.median(values)) if values else None
+
+    return {
+        "touched_episodes": len(touched),
+        "first_touch_speed_median": median([t["speed"] for t in touched]),
+        "first_touch_force_median": median([t["force"] for t in touched]),
+        "peak_pad_force_median": median(peaks),
+        "peak_pad_force_max": max(peaks) if peaks else None,
+    }
 
 
 def format_table(summary: Mapping[str, Any]) -> str:
@@ -86,6 +110,21 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"| joint targets slowed to the servos' speed | {k}/{n} episodes, {summary['rate_limited_steps']} "
             f"steps | {k / n if n else 0:.1%} | |"
         )
+    contact = summary.get("contact")
+    if contact is not None:
+        k = contact["touched_episodes"]
+        touch = (
+            f"median palm speed {contact['first_touch_speed_median']:.2f} mm/step, "
+            f"pads read {contact['first_touch_force_median']:.2f} N"
+            if k
+            else ""
+        )
+        lines.append(f"| first touch (either hand) | {k}/{n} episodes | {touch} | |")
+        if contact["peak_pad_force_median"] is not None:
+            lines.append(
+                f"| peak pad force (either hand) | median {contact['peak_pad_force_median']:.1f} N, "
+                f"max {contact['peak_pad_force_max']:.1f} N | | |"
+            )
     lines.append(
         f"\nmean episode length {summary['mean_steps']:.1f} steps, {summary['mean_seconds']:.2f} s wall time"
     )

@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -49,6 +49,10 @@ class EpisodeResult:
     stages_reached: tuple[bool, ...] | None = None
     # Steps at which the simulator slowed a joint target that moved faster than its servos allow.
     rate_limited_steps: int = 0
+    # The simulator's first touch ({"hand", "step", "speed" mm per control step, "force" N}; None: no touch or
+    # not reported) and the largest force each hand's pads read ({} when not reported).
+    first_touch: dict[str, Any] | None = None
+    peak_pad_force: dict[str, float] = field(default_factory=dict)
 
     def reached(self, i: int) -> bool:
         """Whether stage i (0-based) was reached: from its own condition when known, else cumulatively."""
@@ -303,6 +307,8 @@ class _Rollout:
             error=error,
             stages_reached=None if reached is None else tuple(bool(x) for x in reached),
             rate_limited_steps=int(info.get("rate_limited_steps", 0)),
+            first_touch=info.get("first_touch"),
+            peak_pad_force=dict(info.get("peak_pad_force") or {}),
         )
 
 

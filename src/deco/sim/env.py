@@ -4,7 +4,8 @@
            "observation.state": float32 [28], "observation.tactile.left": float32 [1062],
            "observation.tactile.right": float32 [1062], "task_index": int}
     info = {"success": bool, "stage": int, "stages": tuple[str, ...], "failure": str | None, "step": int,
-            "stages_reached": list[bool]}
+            "stages_reached": list[bool], "rate_limited": int, "rate_limited_steps": int,
+            "first_touch": dict | None, "peak_pad_force": {"left": float, "right": float}}
 
 `stage` counts completed stages cumulatively (the furthest stage held so far); `stages_reached[i]` says
 whether stage i's own condition held at any step, whatever happened to the stages before it.
@@ -17,6 +18,12 @@ previous one is moved that far towards it (`info["rate_limited"]` counts the joi
 with a jump no robot could follow. Rendering is offscreen; on Linux
 `deco.sim` selects `MUJOCO_GL=egl` unless the variable is already set. Shadows, reflections and
 multisampling are off so that both cameras render in a few milliseconds on a CPU.
+
+How the hands meet things, for judging a policy beside its expert: `info["first_touch"]` is None until the
+pads of either hand first read anything, then {"hand", "step", "speed" (mm per control step: how far that
+hand's palm moved over the step that brought the touch), "force" (N the pads read then)};
+`info["peak_pad_force"]` is the largest force (N) each hand's pads have read this episode. The force is
+the pads' reading (`deco.sim.tactile.pad_force`), as an expert reads it.
 """
 
 from __future__ import annotations
@@ -40,8 +47,9 @@ from deco.sim.robot import (
     home_action,
     joint_ranges,
     joint_step_limits,
+    palm_site_name,
 )
-from deco.sim.tactile import TactileHands
+from deco.sim.tactile import TactileHands, pad_force
 from deco.sim.tasks import Task, get_task
 
 DEFAULT_IMAGE_SIZE = (240, 320)  # (H, W); letterboxed to the model's square input later
@@ -90,6 +98,9 @@ class DecoSimEnv:
         self._ranges = joint_ranges()
         self._step_limits = joint_step_limits(max_joint_speed)  # rad per control step; inf: unlimited
         self.tactile = TactileHands(self.model, TACTILE_SENSORS)
+        self._palms = [self.model.site(palm_site_name(side)).id for side in TACTILE_SENSORS]
+        self.first_touch: dict | None = None
+        self.peak_pad_force = dict.fromkeys(TACTILE_SENSORS, 0.0)
         self._renderer: mujoco.Renderer | None = None
         if render:
             _load_triton_before_gl()
@@ -127,9 +138,13 @@ class DecoSimEnv:
         self._rate_limited = 0
         self._reached = [False] * len(self.stages)
         self._needs_reset = False
+        self.first_touch = None
+        self.peak_pad_force = dict.fromkeys(TACTILE_SENSORS, 0.0)
         status = self.task.evaluate(m, d)
         self._note_stages(status)
-        return self._observe(), self._info(status, truncated=False)
+        obs = self._observe()
+        self._note_touch(obs, self._palm_positions())
+        return obs, self._info(status, truncated=False)
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         if self._needs_reset:
@@ -152,6 +167,7 @@ class DecoSimEnv:
         self._rate_limited = int(over.sum())
         self.rate_limited_steps += bool(self._rate_limited)
         d.ctrl[self._actuators] = target
+        palms = self._palm_positions()
         for _ in range(PHYSICS_STEPS_PER_CONTROL):
             mujoco.mj_step(m, d)
         self.task.after_step(m, d)
@@ -162,7 +178,9 @@ class DecoSimEnv:
         terminated = status.success or status.failure is not None
         truncated = not terminated and self.steps >= self.max_steps
         self._needs_reset = terminated or truncated
-        return self._observe(), float(status.success), terminated, truncated, self._info(status, truncated)
+        obs = self._observe()
+        self._note_touch(obs, palms)
+        return obs, float(status.success), terminated, truncated, self._info(status, truncated)
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -199,6 +217,23 @@ class DecoSimEnv:
         obs[TASK_INDEX] = int(self.task.task_index)
         return obs
 
+    def _palm_positions(self) -> np.ndarray:
+        return self.data.site_xpos[self._palms].copy()
+
+    def _note_touch(self, obs: dict, palms_before: np.ndarray) -> None:
+        """Update the first touch and the peak pad forces from this observation's taxels."""
+        moved = np.linalg.norm(self._palm_positions() - palms_before, axis=1)
+        for i, side in enumerate(TACTILE_SENSORS):
+            force = pad_force(obs[tactile_key(side)])
+            self.peak_pad_force[side] = max(self.peak_pad_force[side], force)
+            if force > 0.0 and self.first_touch is None:
+                self.first_touch = {
+                    "hand": side,
+                    "step": self.steps,
+                    "speed": float(moved[i]) * 1000.0,
+                    "force": force,
+                }
+
     def _note_stages(self, status) -> None:
         conditions = status.conditions or tuple(status.stage > i for i in range(len(self.stages)))
         if len(conditions) != len(self.stages):
@@ -218,6 +253,8 @@ class DecoSimEnv:
             "stages_reached": list(self._reached),
             "rate_limited": self._rate_limited,
             "rate_limited_steps": self.rate_limited_steps,
+            "first_touch": None if self.first_touch is None else dict(self.first_touch),
+            "peak_pad_force": dict(self.peak_pad_force),
         }
 
     def _couple_fingers(self) -> None:

@@ -32,6 +32,11 @@ SPREAD = 1.0  # Gaussian width, in taxel pitches, of the spread around a contact
 _COS_FACE = 0.5  # contact normals further than 60 degrees from the pad's +z are on another face
 
 
+def pad_force(taxels: np.ndarray) -> float:
+    """Total normal force (N) one hand's raw taxel readings stand for (saturated taxels read their cap)."""
+    return float(np.asarray(taxels).sum()) / GAIN
+
+
 @dataclass
 class _Pad:
     geom: int

@@ -28,7 +28,7 @@ from deco.constants import (
 )
 from deco.sim.ik import ArmIK
 from deco.sim.robot import home_action
-from deco.sim.tactile import GAIN
+from deco.sim.tactile import pad_force
 from deco.sim.tasks.base import Task
 
 
@@ -83,7 +83,7 @@ def hand_force(obs: Mapping[str, Any], side: str) -> float:
     key = tactile_key(side)
     if key not in obs:
         raise KeyError(f"the observation has no {key!r}: a blind expert must not read the pads")
-    return float(np.asarray(obs[key]).sum()) / GAIN
+    return pad_force(obs[key])
 
 
 class ScriptedExpert:
