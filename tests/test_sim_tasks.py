@@ -283,3 +283,28 @@ def test_episode_conditions_splits_a_report_by_what_each_episode_drew(tmp_path):
     assert sum(r["episodes"] for r in by_friction) == 3
     assert sum(r["reached"]["released"] for r in by_friction) == 1
     assert sum(sum(r["failures"].values()) for r in by_friction) == 2
+
+
+def test_arrival_budget_stops_a_slow_push_on_the_seat_and_not_a_fast_one(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "benchmarks" / "arrival_budget.py"
+    out, readme = tmp_path / "budget.json", tmp_path / "budget.readme.json"
+    args = ["--episodes", "2", "--speeds", "0.4", "12", "--every", "1", "8", "--json", str(out)]
+    subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, check=True)
+    rows = {(r["rule"], r["every"], r["speed_mm"]): r for r in json.loads(out.read_text())["rows"]}
+    assert len(rows) == 8
+    for rule in ("pads", "seat"):
+        # the expert's push speed, deciding every step or every 8: seated and let go every time
+        assert rows[rule, 1, 0.4]["successes"] == 2 and rows[rule, 8, 0.4]["successes"] == 2
+        # 30 times faster, deciding every 8 steps: the plug passes its seat and breaks before any decision
+        assert rows[rule, 8, 12.0]["successes"] == 0
+        assert rows[rule, 8, 12.0]["failures"] == {"broken": 2}
+    subprocess.run([sys.executable, str(script), "--from", str(out), "--readme", str(readme)], check=True)
+    table = json.loads(readme.read_text())
+    assert table["columns"][2:] == ["0.4 mm/step", "12 mm/step"]
+    assert table["rows"][0][:3] == ["pads", "1", "2/2"] and table["rows"][-1][0] == "palm at first touch"
+    assert "--episodes 2 --speeds 0.4 12 --every 1 8" in table["command"]
