@@ -10,7 +10,8 @@ steps, pushing on in between (a policy that executes EVERY actions of each chunk
 when it replans). Two stop rules:
 
 - `pads`: the expert's rule, on the taxels it reads at the decision steps: the force has risen SEAT_RISE
-  above the median of the sliding force read so far (at least one reading of it);
+  above the median of the sliding force read so far (after one reading of it, where the expert waits for
+  three, so that a fast push has a baseline before it reaches a shallow seat);
 - `seat`: an oracle that reads the simulator's seat spring, stopping at the first decision step whose seat
   force is above zero: the best any touch sensor could tell, so its rates bound what a policy moving at
   that speed can reach.
