@@ -26,6 +26,7 @@ the failures, and the palm's median speed at its first touch as DecoSimEnv measu
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import time
@@ -35,8 +36,8 @@ from collections.abc import Iterator
 import numpy as np
 
 from deco.bench.learning import code_version
-from deco.sim.env import DecoSimEnv
-from deco.sim.experts.base import PALM_DOWN, hand_force
+from deco.eval.rollout import run_episodes
+from deco.sim.experts.base import PALM_DOWN, SimHandle, hand_force
 from deco.sim.experts.plug_insert import MAX_PUSH, SEAT_RISE, PlugInsertExpert
 from deco.sim.tasks.plug_insert import PlugInsert
 
@@ -47,7 +48,7 @@ RULES = ("pads", "seat")
 class PacedPush(PlugInsertExpert):
     """The plug_insert expert pushing at `speed` (m per control step), deciding every `every` steps."""
 
-    def __init__(self, env: DecoSimEnv, speed: float, every: int, rule: str) -> None:
+    def __init__(self, env: SimHandle, speed: float, every: int, rule: str) -> None:
         if rule not in RULES:
             raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
         if speed <= 0 or every < 1:
@@ -80,20 +81,16 @@ class PacedPush(PlugInsertExpert):
                 return
 
 
-def run(env: DecoSimEnv, speed: float, every: int, rule: str, seeds: list[int]) -> dict:
-    expert = PacedPush(env, speed, every, rule)
-    outcomes: Counter[str] = Counter()
-    arrivals = []
-    for seed in seeds:
-        obs, info = env.reset(seed=seed)
-        expert.reset()
-        while True:
-            obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
-            if terminated or truncated:
-                break
-        outcomes["success" if info["success"] else info["failure"] or "not seated"] += 1
-        if info["first_touch"] is not None:
-            arrivals.append(info["first_touch"]["speed"])
+def run(speed: float, every: int, rule: str, seeds: list[int]) -> dict:
+    results = run_episodes(
+        functools.partial(PacedPush, speed=speed, every=every, rule=rule),
+        "plug_insert",
+        len(seeds),
+        seeds[0],
+        render=False,
+    )
+    outcomes = Counter("success" if r.success else r.failure or "not seated" for r in results)
+    arrivals = [r.first_touch["speed"] for r in results if r.first_touch is not None]
     return {
         "speed_mm": speed * 1000,
         "every": every,
@@ -123,8 +120,10 @@ def readme_table(run: dict, machine: str) -> dict:
             r = cells.get((rule, every, speed))
             row.append("" if r is None else f"{r['successes']}/{r['episodes']}")
         rows.append(row)
-    touch = {s: cells[next(k for k in cells if k[2] == s)]["first_touch_speed_median"] for s in speeds}
-    touch_row = ["palm at first touch", "(median)"] + [f"{touch[s]:.2f}" for s in speeds]
+    # the approach and the push until the first touch are the same for every rule and EVERY
+    touch = {r["speed_mm"]: r["first_touch_speed_median"] for r in run["rows"]}
+    touch_row = ["palm at first touch", "(median)"]
+    touch_row += ["no touch" if touch[s] is None else f"{touch[s]:.2f}" for s in speeds]
     return {
         "commit": run["commit"],
         "date": run["date"],
@@ -169,19 +168,18 @@ def sweep(args: argparse.Namespace) -> dict:
     start = time.time()
     print(f"plug_insert, {args.episodes} seeds from {SEED}")
     print(f"{'rule':>5} {'every':>5} {'mm/step':>7} {'success':>8} {'first touch mm/step':>20}  failures")
-    with DecoSimEnv("plug_insert", render=False) as env:
-        for rule in args.rules:
-            for every in args.every:
-                for speed in args.speeds:
-                    row = run(env, speed / 1000, every, rule, seeds)
-                    rows.append(row)
-                    touch = row["first_touch_speed_median"]
-                    fails = ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())) or "none"
-                    print(
-                        f"{rule:>5} {every:>5} {speed:>7g} {row['successes']:>4}/{row['episodes']:<3} "
-                        f"{'' if touch is None else f'{touch:.2f}':>20}  {fails}",
-                        flush=True,
-                    )
+    for rule in args.rules:
+        for every in args.every:
+            for speed in args.speeds:
+                row = run(speed / 1000, every, rule, seeds)
+                rows.append(row)
+                touch = row["first_touch_speed_median"]
+                fails = ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())) or "none"
+                print(
+                    f"{rule:>5} {every:>5} {speed:>7g} {row['successes']:>4}/{row['episodes']:<3} "
+                    f"{'' if touch is None else f'{touch:.2f}':>20}  {fails}",
+                    flush=True,
+                )
     seconds = time.time() - start
     print(f"{seconds:.0f} s")
     settings = {k: getattr(args, k) for k in ("episodes", "speeds", "every", "rules")}
