@@ -4,7 +4,8 @@ Builds a small dataset at DECO-50 shapes in a temporary folder (two 480x640 JPEG
 taxels, 28-D state/action, episodes of 450 frames; DECO-50 averages ~600), converts it to LeRobot v3 (H.264 mp4),
 and times `ChunkDataset` items (letterbox to 256x256, chunk 32) in random order in this one process (=
 one DataLoader worker). For comparison it times the reference's pattern on the same files: unpickle the
-episode's whole table for every sample (DECO-50 / SIM loaders), or open a new video decoder for every
+episode's whole table for every sample (DECO-50 / SIM loaders) and letterbox full-size decodes with PIL
+(the letterbox `deco` had before its PyTorch kernel and its simplejpeg decode), or open a new video decoder for every
 frame and camera (RoboTwin loader), and the LeRobot reader as it was before frames were fitted to the
 model's input while FFmpeg converts them (full-size RGB, then PIL's letterbox). It also times the same
 episodes as DECO-50 is released, one `.tar.gz` (and one `.tar`) per episode read in place, against the
@@ -28,7 +29,7 @@ from deco.data import ChunkDataset, open_dataset
 from deco.data.convert import convert_to_lerobot
 from deco.data.deco50 import color_path, tactile_path
 from deco.data.deco50_table import TABLE_FILE, make_table
-from deco.data.transforms import letterbox
+from deco.data.transforms import fitted_size, letterbox, pad_letterbox
 
 H, W = 480, 640
 SIZE = (256, 256)
@@ -109,11 +110,19 @@ def reference_deco50_item(ep_dirs: list[Path], lengths: list[int], index: int) -
     obs = np.concatenate(
         [table.left_obs.iloc[frame], table.right_obs.iloc[frame], table.head_obs.iloc[frame]]
     )
-    images = [
-        letterbox(np.asarray(Image.open(color_path(d, frame, v)).convert("RGB")), SIZE) for v in range(2)
-    ]
+    images = [pil_letterbox(Image.open(color_path(d, frame, v)).convert("RGB"), SIZE) for v in range(2)]
     tac = [np.load(tactile_path(d, frame, s)) for s in TACTILE_SENSORS]
     return {"action": action, "obs": obs, "images": images, "tactile": tac}
+
+
+def pil_letterbox(image, size: tuple[int, int]) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """A letterbox as image code usually writes it, and as `deco.data.transforms` did before its PyTorch
+    kernel: PIL's BILINEAR resize of the full decode, centred on a grey canvas."""
+    from PIL import Image
+
+    w, h = image.size
+    nh, nw = fitted_size(h, w, size)
+    return pad_letterbox(np.array(image.resize((nw, nh), Image.BILINEAR)), size)
 
 
 def reference_video_item(src, index: int, lengths: list[int]) -> list[np.ndarray]:  # type: ignore[no-untyped-def]

@@ -12,7 +12,7 @@ from deco.constants import ACTION, ACTION_IS_PAD, OBS_STATE, TASK_INDEX, image_k
 from deco.data import ChunkDataset, DatasetError, open_dataset, split_episodes
 from deco.data.deco50 import tactile_path
 from deco.data.synthetic import write_synthetic_deco50
-from deco.data.transforms import augment_views, letterbox, resize
+from deco.data.transforms import augment_views, letterbox, prepare_image, resize
 
 LENGTHS = [6, 9, 4]
 
@@ -84,6 +84,76 @@ def test_letterbox_and_resize():
     assert (resize(img, (32, 32)) == 200).all()
     tall = letterbox(np.zeros((64, 16, 3), np.uint8), (32, 32))
     assert (tall[:, :12] == 128).all() and (tall[:, 12:20] == 0).all()
+
+
+def test_fitting_matches_pil_bilinear_and_takes_flipped_views():
+    """The fit (PyTorch's antialiased uint8 bilinear kernel) is PIL's BILINEAR resize within 2 grey levels,
+    comes back as contiguous uint8 CHW (prepare_chw) or as a writable HWC view of it, and takes the views
+    camera code makes (BGR -> RGB by [..., ::-1], read-only buffers)."""
+    from PIL import Image
+
+    from deco.data.transforms import prepare_chw
+
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:240, 0:320]
+    smooth = np.stack([128 + 100 * np.sin(xx / 7), 128 + 100 * np.cos(yy / 5), xx % 256], -1).astype(np.uint8)
+    for img in (rng.integers(0, 256, (240, 320, 3), dtype=np.uint8), smooth):
+        for size in ((192, 256), (96, 128), (37, 61), (300, 400)):
+            pil = np.asarray(Image.fromarray(img).resize(size[::-1], Image.BILINEAR)).astype(int)
+            ours = resize(img, size)
+            assert ours.shape == (*size, 3) and ours.flags.writeable
+            diff = np.abs(ours.astype(int) - pil)
+            assert diff.max() <= 2 and diff.mean() < 0.1, (size, diff.max(), diff.mean())
+    chw = prepare_chw(smooth, (96, 96))
+    assert chw.dtype == torch.uint8 and chw.shape == (3, 96, 96) and chw.is_contiguous()
+    np.testing.assert_array_equal(chw.permute(1, 2, 0).numpy(), letterbox(smooth, (96, 96)))
+    bgr = np.ascontiguousarray(smooth[..., ::-1])
+    np.testing.assert_array_equal(letterbox(bgr[..., ::-1], (64, 64)), letterbox(smooth, (64, 64)))
+    frozen = smooth.copy()
+    frozen.flags.writeable = False
+    assert torch.equal(prepare_chw(frozen, (64, 64), "resize"), prepare_chw(smooth, (64, 64), "resize"))
+
+
+@pytest.mark.parametrize("shape", [(480, 640), (720, 1280), (37, 61), (121, 160)])
+def test_jpeg_decode_is_pils_draft_decode_and_falls_back_to_pil(shape, tmp_path):
+    """JPEGs decode through simplejpeg at the DCT scale PIL's draft mode picks, to the same pixels; a CMYK
+    JPEG (which simplejpeg refuses) and a PNG go through PIL; a truncated JPEG is a corrupt image."""
+    import io
+
+    from PIL import Image
+
+    from deco.data.images import decode_image
+
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.stack([128 + 100 * np.sin(xx / 9), 128 + 90 * np.cos(yy / 6), (xx + yy) % 256], -1).astype(
+        np.uint8
+    )
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, "JPEG", quality=90)
+    jpg = buf.getvalue()
+    for fit, mode in (((256, 256), "letterbox"), ((96, 128), "letterbox"), ((30, 40), "resize"), (None, "")):
+        with Image.open(io.BytesIO(jpg)) as im:
+            if fit is not None:
+                th, tw = fit
+                s = min(th / h, tw / w) if mode == "letterbox" else None
+                need = (int(np.ceil(w * s)), int(np.ceil(h * s))) if s is not None else (tw, th)
+                if need[0] < w and need[1] < h:
+                    im.draft("RGB", need)
+            pil = np.asarray(im.convert("RGB"))
+        want = pil if fit is None else prepare_image(pil, fit, mode)
+        got = decode_image(jpg, 0, 0, fit=fit, fit_mode=mode or "letterbox")
+        np.testing.assert_array_equal(got, want)
+    cmyk = io.BytesIO()
+    Image.fromarray(img).convert("CMYK").save(cmyk, "JPEG")
+    assert decode_image(cmyk.getvalue(), 0, 0).shape == (h, w, 3)
+    png = tmp_path / "frame.png"
+    Image.fromarray(img).save(png)
+    np.testing.assert_array_equal(decode_image(png, 0, 0), img)
+    with pytest.raises(DatasetError, match="corrupt image"):
+        decode_image(jpg[: len(jpg) // 2], "episode_000003", 7)
+    with pytest.raises(DatasetError, match="missing image file"):
+        decode_image(tmp_path / "none.jpg", 0, 0)
 
 
 def test_augmentation_same_for_all_views_and_reproducible(dataset):

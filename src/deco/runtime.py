@@ -37,7 +37,7 @@ import torch
 
 from deco.baselines.policies import load_policy
 from deco.constants import FPS, OBS_STATE, OBS_TACTILE, TASK_INDEX
-from deco.data.transforms import check_resize_mode, prepare_image
+from deco.data.transforms import check_resize_mode, prepare_chw
 from deco.observation import Feature, ObservationError, observation_features
 from deco.policy import DecoPolicy
 
@@ -336,9 +336,8 @@ class PolicyRuntime:
         for key, f in self.features.items():
             value = obs[key]
             if f.kind == "image":
-                img = prepare_image(np.asarray(value), f.fitted_to, self.resize)  # type: ignore[arg-type]
-                img = np.require(img, dtype=np.uint8, requirements=["C", "W"])
-                batch[key] = torch.from_numpy(img).permute(2, 0, 1)[None]  # [1, 3, H, W]
+                img = prepare_chw(np.asarray(value), f.fitted_to, self.resize)  # type: ignore[arg-type]
+                batch[key] = img[None]  # [1, 3, H, W] uint8
             elif f.kind == "vector":
                 vec = np.array(value, dtype=np.float32)
                 if key == OBS_STATE and self._state_range is not None:
