@@ -35,14 +35,16 @@ def _ci_block(text: str) -> list[str]:
 def test_readme_test_block_installs_the_test_extra_and_peers_then_runs_pytest():
     text = (ROOT / "README.md").read_text()
     lines = [line.split("#")[0].strip() for line in _ci_block(text)]
-    assert lines[-1] == "python -m pytest -q"
+    assert lines[-1] == "python -m pytest -q -n auto --dist loadfile"  # a process per core (pytest-xdist)
     assert 'pip install -e ".[test]"' in lines
     assert "pip install --no-deps -r requirements/test-peers.txt" in lines
     # The torch line is the same as the one at the top of the README.
     torch_lines = {line for line in lines if line.startswith("pip install torch")}
     top = text.split("```bash\n", 1)[1].split("```", 1)[0]
     assert torch_lines and torch_lines <= {line.split("#")[0].strip() for line in top.splitlines()}
-    assert re.search(r'^test = \[[^\]]*"pytest', (ROOT / "pyproject.toml").read_text(), re.M)  # the extra
+    assert re.search(
+        r'^test = \[[^\]]*"pytest-xdist', (ROOT / "pyproject.toml").read_text(), re.M
+    )  # the extra
     peers = (ROOT / "requirements" / "test-peers.txt").read_text()
     assert re.search(r"^openpi-client==", peers, re.M)
     assert "awk '/^<!-- ci:test -->$/" in (ROOT / ".ci" / "run").read_text()
