@@ -28,7 +28,7 @@ import torch
 from deco.constants import ACTION, ACTION_IS_PAD, OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data.errors import DatasetError, SkippedEpisode
 from deco.data.source import EpisodeSource
-from deco.data.transforms import ResizeMode, augment_views, check_resize_mode, prepare_image
+from deco.data.transforms import ResizeMode, augment_views, check_resize_mode, prepare_chw, prepare_image
 
 TACTILE_MEMORY_LIMIT = 4 * 1024**3  # bytes: above this, taxels are read per sample instead of held
 
@@ -209,7 +209,7 @@ class ChunkDataset(torch.utils.data.Dataset):
 
     def _tactile_image(self, im: np.ndarray) -> torch.Tensor:
         if self.tactile_image_size is not None:
-            im = prepare_image(im, self.tactile_image_size, self.resize)
+            return prepare_chw(im, self.tactile_image_size, self.resize)  # [3,h,w]
         return torch.from_numpy(np.require(im, requirements=("C", "W"))).permute(2, 0, 1)  # [3,h,w]
 
     def _views(self, ep: int, frame: int) -> torch.Tensor:
