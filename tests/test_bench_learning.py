@@ -79,6 +79,16 @@ def test_touch_hidden_defaults_to_the_adapters_and_refuses_policies_that_read_no
         Recipe(policies=(PolicySpec("DECO", "debug", 2),), touch_hidden=("DECO",))
 
 
+def test_n_action_steps_is_part_of_the_recipe_and_fits_every_chunk():
+    parse = build_parser().parse_args
+    assert make_recipe(parse(["bench", "learning", *TINY])).n_action_steps == 4
+    recipe = make_recipe(parse(["bench", "learning", *TINY, "--n-action-steps", "1"]))
+    assert recipe.n_action_steps == 1
+    for bad in ("0", "9"):  # the debug presets predict chunks of 8
+        with pytest.raises(ValueError, match="n_action_steps must be between 1 and the shortest chunk"):
+            make_recipe(parse(["bench", "learning", *TINY, "--n-action-steps", bad]))
+
+
 def test_replicates_are_named_by_their_seed_and_train_after_their_base():
     policies = list(Recipe().policies)
     chosen = select_policies(policies, ["DECO.p@2", "DECO.p", "DECO", "DECO.p@1"])

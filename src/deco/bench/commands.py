@@ -105,6 +105,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="camera resolution for recording and evaluation (default 96 128)",
     )
     p.add_argument(
+        "--n-action-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="actions every policy executes from each predicted chunk before it samples the next (default 4; "
+        "1 replans at every control step, so a policy can stop on what its pads felt one step earlier, "
+        "at four times the sampling); a folder holds one recipe",
+    )
+    p.add_argument(
         "--eval-batch",
         type=int,
         default=None,
@@ -134,7 +143,7 @@ def make_recipe(args: argparse.Namespace):
     changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
-    for key in ("demos", "eval_episodes"):
+    for key in ("demos", "eval_episodes", "n_action_steps"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.image_size:

@@ -75,6 +75,8 @@ class Recipe:
     touch_hidden: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        from deco.config import get_preset
+
         names = [p.name for p in self.policies]
         if len(set(names)) != len(names):
             raise ValueError(f"policy names must be unique, got {names}")
@@ -82,8 +84,6 @@ class Recipe:
         if unknown:
             raise ValueError(f"touch_hidden names {unknown}, not among the recipe's policies {names}")
         if self.touch_hidden:
-            from deco.config import get_preset
-
             models = {
                 p.name: get_preset(p.preset).model for p in self.policies if p.name in self.touch_hidden
             }
@@ -97,6 +97,12 @@ class Recipe:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
         if self.demos < 1 or self.eval_episodes < 1:
             raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")
+        chunks = {p.name: get_preset(p.preset).model.chunk_size for p in self.policies}
+        if not 1 <= self.n_action_steps <= min(chunks.values(), default=self.n_action_steps):
+            raise ValueError(
+                f"n_action_steps must be between 1 and the shortest chunk a policy predicts; got "
+                f"{self.n_action_steps} with chunks {chunks}"
+            )
 
 
 # Paper-sized policies for a GPU run (`--device cuda`): the DECO-50 family and the original baselines.
