@@ -1,5 +1,6 @@
-"""The README's `replan` table from the evaluations in this folder (each an eval_info.json, as `deco bench
-learning` and `deco eval` write it).
+"""The README's `replan` table: the evaluations in this folder (each an eval_info.json, as `deco bench
+learning` and `deco eval` write it) as `benchmarks/readme_tables.py` "evals" rows, with the failures, the
+contacts and the servo-limited steps of each summary as extra columns.
 
     python results/learning-replan/table.py > results/learning-replan/replan.readme.json
     python benchmarks/readme_tables.py replan results/learning-replan/replan.readme.json
@@ -13,38 +14,34 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-# (family, how the chunks are executed, policy label, the folder of its eval_info.json): the bench's cells
-# (rel-n1-24, n4-24, n1-24: 24 episodes; n4-100, n1-100: 100) and the `deco eval` runs of deco_eval_runs.sh
-ROWS = [
-    ("sim-small-rel", "1 action per chunk", "DECO", "rel-n1-24/evals/DECO/plug_insert"),
-    ("sim-small-rel", "1 action per chunk", "DECO.p", "rel-n1-24/evals/DECO.p/plug_insert"),
-    (
-        "sim-small-rel",
-        "1 action per chunk",
-        "DECO.p, touch hidden",
-        "rel-n1-24/evals/DECO.p-touch-hidden/plug_insert",
-    ),
-    ("sim-small", "4 actions per chunk", "DECO", "n4-100/evals/DECO/plug_insert"),
-    ("sim-small", "4 actions per chunk", "DECO.p", "n4-100/evals/DECO.p/plug_insert"),
-    (
-        "sim-small",
-        "4 actions per chunk",
-        "DECO.p, touch hidden",
-        "n4-24/evals/DECO.p-touch-hidden/plug_insert",
-    ),
-    ("sim-small", "1 action per chunk", "DECO", "n1-100/evals/DECO/plug_insert"),
-    ("sim-small", "1 action per chunk", "DECO.p", "n1-100/evals/DECO.p/plug_insert"),
-    (
-        "sim-small",
-        "1 action per chunk",
-        "DECO.p, touch hidden",
-        "n1-24/evals/DECO.p-touch-hidden/plug_insert",
-    ),
-    ("sim-small", "1 action per chunk, no noise", "DECO", "n1-noise0/DECO"),
-    ("sim-small", "1 action per chunk, no noise", "DECO.p", "n1-noise0/DECO.p"),
-    ("sim-small", "temporal ensemble", "DECO", "te/DECO"),
-    ("sim-small", "temporal ensemble", "DECO.p", "te/DECO.p"),
+# The bench's folders: (execution, the folder of DECO's and DECO.p's cells, the folder of the touch-hidden
+# cell); rel-n1-24, n4-24, n1-24 hold 24 episodes per cell, n4-100 and n1-100 hold 100.
+BENCH = [
+    ("sim-small-rel, 1 action per chunk", "rel-n1-24", "rel-n1-24"),
+    ("sim-small, 4 actions per chunk", "n4-100", "n4-24"),
+    ("sim-small, 1 action per chunk", "n1-100", "n1-24"),
 ]
+# The `deco eval` runs of deco_eval_runs.sh on the sim-small checkpoints: (execution, folder)
+EVAL_RUNS = [
+    ("sim-small, 1 action per chunk, no noise", "n1-noise0"),
+    ("sim-small, temporal ensemble", "te"),
+]
+
+
+def evals() -> list[tuple[str, str]]:
+    """(row label, the folder of its eval_info.json relative to this one), in the table's order."""
+    rows = []
+    for execution, cells, hidden in BENCH:
+        rows += [
+            (f"DECO, {execution}", f"{cells}/evals/DECO/plug_insert"),
+            (f"DECO.p, {execution}", f"{cells}/evals/DECO.p/plug_insert"),
+            (f"DECO.p, touch hidden, {execution}", f"{hidden}/evals/DECO.p-touch-hidden/plug_insert"),
+        ]
+    for execution, folder in EVAL_RUNS:
+        rows += [(f"{name}, {execution}", f"{folder}/{name}") for name in ("DECO", "DECO.p")]
+    return rows
+
+
 MACHINE = (
     "2-core VM (AMD EPYC, Zen 3, AVX2); each training alone with 2 torch threads; the 24-episode cells with 2 "
     "threads, one at a time; the 100-episode cells with 1 thread, two at a time, the `deco eval` runs beside "
@@ -70,54 +67,30 @@ NOTE = (
 )
 
 
-def pct(k: int, n: int) -> str:
-    return f"{k}/{n} ({100 * k / n:.0f}%)"
-
-
-def row(family: str, execution: str, label: str, folder: str) -> list[str]:
+def extra(folder: str) -> dict[str, str]:
     s = json.loads((HERE / folder / "eval_info.json").read_text())["summary"]
-    n = s["episodes"]
-    lo, hi = s["ci95"]
-    stages = ", ".join(f"{st['name']} {st['reached']}" for st in s["per_stage"])
-    failures = ", ".join(f"{k} {v}" for k, v in sorted(s["failures"].items())) or "none"
     c = s["contact"]
     speed = c["first_touch_speed_median"]
-    touch = f"{c['touched_episodes']}" + (f", {speed:.1f} mm/step" if speed is not None else "")
-    slowed = s["rate_limited_steps"] / (s["mean_steps"] * n)
-    return [
-        family,
-        execution,
-        label,
-        pct(s["successes"], n),
-        f"[{100 * lo:.0f}%, {100 * hi:.0f}%]",
-        stages,
-        failures,
-        touch,
-        f"{100 * slowed:.1f}%",
-    ]
+    slowed = s["rate_limited_steps"] / (s["mean_steps"] * s["episodes"])
+    return {
+        "failures": ", ".join(f"{k} {v}" for k, v in sorted(s["failures"].items())) or "none",
+        "touched (median speed at first touch)": f"{c['touched_episodes']}"
+        + (f", {speed:.1f} mm/step" if speed is not None else ""),
+        "steps slowed": f"{100 * slowed:.1f}%",
+    }
 
 
 def main() -> None:
-    rows = ROWS
     table = {
         "commit": "783cecf0e1c3b600d9e3340bb32911ccab1d6226",
         "date": "2026-12-22",
         "machine": MACHINE,
         "command": COMMAND,
         "note": NOTE,
-        "columns": [
-            "family",
-            "execution",
-            "policy",
-            "success",
-            "Wilson 95%",
-            "stages reached",
-            "failures",
-            "touched (median speed at first touch)",
-            "steps slowed",
+        "evals": [
+            {"label": label, "eval_info": f"{folder}/eval_info.json", "extra": extra(folder)}
+            for label, folder in evals()
         ],
-        "align": ["left"] * 7 + ["right"] * 2,
-        "rows": [row(*r) for r in rows],
     }
     json.dump(table, sys.stdout, indent=1)
     print()
