@@ -1,6 +1,7 @@
 """Which way a policy moves the palm while the expert presses: teacher forcing, binned by the pads' force.
 
     python benchmarks/press_teacher_forcing.py CHECKPOINT [--adapter A] [--task lid_press] [--seeds 0 1 2 3]
+    python benchmarks/press_teacher_forcing.py CHECKPOINT --task plug_insert --bins 0 0.5 1.5 2.5 4
 
 For each seed the scripted expert runs its episode. At every frame from 8 steps before the right hand's
 pads first read 0.5 N to 6 steps after they last do, the policy samples a chunk from the observation the
@@ -19,7 +20,7 @@ import json
 import numpy as np
 import torch
 
-BINS = ((0.0, 0.5), (0.5, 4.0), (4.0, 6.0), (6.0, 8.0), (8.0, 10.0), (10.0, float("inf")))
+BINS = (0.0, 0.5, 4.0, 6.0, 8.0, 10.0)  # N: lid_press's band lies at 8-10; plug_insert: 0 0.5 1.5 2.5 4
 
 
 def main() -> None:
@@ -29,6 +30,9 @@ def main() -> None:
     ap.add_argument("--task", default="lid_press")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--n-action-steps", type=int, default=4)
+    ap.add_argument(
+        "--bins", type=float, nargs="+", default=BINS, help="force bin edges (N); the last is open"
+    )
     ap.add_argument("--image-size", type=int, nargs=2, default=[96, 128], metavar=("H", "W"))
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
@@ -98,9 +102,10 @@ def main() -> None:
                     "first_target_dz_mm": 1000 * (pred_z[0] - want_z[0]),
                 }
             )
+    edges = [*args.bins, float("inf")]
     rows = []
     for phase in ("press", "after"):
-        for lo, hi in BINS:
+        for lo, hi in zip(edges[:-1], edges[1:]):
             sel = [f for f in frames if f["phase"] == phase and lo <= f["force"] < hi]
             if sel:
                 mean = lambda key: round(float(np.mean([f[key] for f in sel])), 2)  # noqa: E731, B023

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -87,6 +88,16 @@ def test_n_action_steps_is_part_of_the_recipe_and_fits_every_chunk():
     for bad in ("0", "9"):  # the debug presets predict chunks of 8
         with pytest.raises(ValueError, match="n_action_steps must be between 1 and the shortest chunk"):
             make_recipe(parse(["bench", "learning", *TINY, "--n-action-steps", bad]))
+
+
+def test_one_action_per_chunk_with_relative_actions_warns():
+    relative = (PolicySpec("DECO", "sim-small-rel", 2),)
+    with pytest.warns(UserWarning, match="relative to the state"):
+        Recipe(policies=relative, n_action_steps=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Recipe(policies=relative, n_action_steps=4)
+        Recipe(policies=(PolicySpec("DECO", "sim-small", 2),), n_action_steps=1)
 
 
 def test_replicates_are_named_by_their_seed_and_train_after_their_base():

@@ -283,10 +283,11 @@ def _act_ensemble(plans: list[np.ndarray], coeff: float) -> list[np.ndarray]:
 def test_temporal_ensembler_matches_acts_definition():
     g = np.random.default_rng(0)
     plans = [g.standard_normal((4, 3)) for _ in range(9)]  # more steps than the horizon
-    ens = TemporalEnsembler(0.3, 4)
-    got = [ens.update(p) for p in plans]
-    for a, b in zip(got, _act_ensemble(plans, 0.3)):
-        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    for coeff in (0.3, -0.5):  # negative: the newest prediction weighs most (an average of recent plans)
+        ens = TemporalEnsembler(coeff, 4)
+        got = [ens.update(p) for p in plans]
+        for a, b in zip(got, _act_ensemble(plans, coeff)):
+            np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
     ens.reset()
     np.testing.assert_array_equal(ens.update(plans[3]), plans[3][0].astype(np.float32))
 

@@ -52,7 +52,9 @@ class TemporalEnsembler:
     """ACT's temporal ensemble, computed online: O(L) memory instead of every past chunk.
 
     Each slot keeps the running weighted mean of the predictions that cover it and their count c; a new
-    prediction for that slot is the (c+1)-th, with weight exp(-coeff * c) (the oldest has weight 1).
+    prediction for that slot is the (c+1)-th, with weight exp(-coeff * c) (the oldest has weight 1). ACT's
+    positive coeff trusts the oldest plans most; a negative one trusts the newest most, which averages
+    recent plans (about 1 / (1 - exp(coeff)) of them) and still follows what the latest observation says.
     """
 
     def __init__(self, coeff: float, horizon: int) -> None:

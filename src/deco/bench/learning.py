@@ -23,6 +23,7 @@ import os
 import platform
 import shutil
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -102,6 +103,20 @@ class Recipe:
             raise ValueError(
                 f"n_action_steps must be between 1 and the shortest chunk a policy predicts; got "
                 f"{self.n_action_steps} with chunks {chunks}"
+            )
+        # the baselines' configs have no action_frame: they predict absolute targets
+        frames = {
+            p.name: getattr(get_preset(p.preset).model, "action_frame", "absolute") for p in self.policies
+        }
+        relative = [name for name, frame in frames.items() if frame == "state"]
+        if self.n_action_steps == 1 and relative:
+            # Measured on plug_insert (results/learning-replan): 24 of 24 episodes of each relative policy
+            # ended in the runtime's state range check, as each chunk's first-action error adds to the state.
+            warnings.warn(
+                f"n_action_steps=1 with policies that predict actions relative to the state ({relative}): "
+                "every new chunk adds its first action's error to the state, and on plug_insert every "
+                "episode drifted into the state range check; use absolute actions or more steps per chunk",
+                stacklevel=2,
             )
 
 

@@ -64,7 +64,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="ACT-style temporal ensembling: a chunk every step, each action the mean of every chunk that "
-        "covers it with weights exp(-coeff * i), i = 0 for the oldest (not with --n-action-steps)",
+        "covers it with weights exp(-coeff * i), i = 0 for the oldest (not with --n-action-steps); ACT uses "
+        "0.01; negative values weigh the newest chunks most",
     )
     p.add_argument(
         "--noise-scale",

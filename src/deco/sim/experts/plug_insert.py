@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from deco.sim.experts.base import PALM_DOWN, ScriptedExpert, hand_force
+from deco.sim.experts.base import HAND_FLAT, HAND_OPEN, PALM_DOWN, ScriptedExpert, hand_force
 from deco.sim.tasks.plug_insert import PlugInsert
 
 PUSH_STEP = 0.0004  # m per control step while pushing: 0.8 N per step more once on the seat
@@ -26,6 +26,7 @@ MAX_PUSH = 0.05  # m below the approach point at most
 # push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
 FIRST_TOUCH = -0.002
 APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
+THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad of the thumb's turn to open
 
 
 class PlugInsertExpert(ScriptedExpert):
@@ -50,8 +51,11 @@ class PlugInsertExpert(ScriptedExpert):
             goal[2] -= self.blind["push_depth"]
             steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
             yield from self.move(steps, right=(goal, PALM_DOWN))
-        yield from self.hold(3)
-        yield from self.move(15, right=(above, PALM_DOWN))
+        # Letting go starts with the thumb: its rotation, which stays at 0 through the approach and the push,
+        # carries the decision to let go into the joints, so that one frame of the release (the hand still
+        # on the cap, or a few millimetres above it) tells it from the push and from the approach.
+        yield from self.move(3, right_hand=THUMB_TURNING)
+        yield from self.move(15, right=(above, PALM_DOWN), right_hand=HAND_OPEN)
         yield from self.hold(60)
 
     def _push_by_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
