@@ -31,6 +31,9 @@ RUN.json (one JSON object; paths in it are relative to the JSON file's folder):
                  "eval_info": "eval/vision/eval_info.json",   the file `deco eval` writes, or instead
                  "summary": {...},                            its "summary" object inline
                  "extra": {"trainable params": 22514268}}]    optional, more columns (same keys in every row)
+      "outcomes": true             optional, with "evals": after the extra columns, how the episodes
+                                   failed, how many touched anything (and the palm's median speed then)
+                                   and the share of steps the servo limit slowed, from each summary
     }
 
 Cells: strings as written (Markdown allowed), integers with thousands separators, floats with 4
@@ -90,13 +93,29 @@ def markdown_table(
     return "\n".join(lines)
 
 
+def outcome_columns(summary: Mapping[str, Any]) -> dict[str, str]:
+    """How one evaluation's episodes ended beyond success: failures, contact, servo-limited steps."""
+    contact = summary.get("contact")  # absent from reports whose episodes did not record contacts
+    touched = ""
+    if contact is not None:
+        speed = contact["first_touch_speed_median"]
+        touched = f"{contact['touched_episodes']}" + (f", {speed:.1f} mm/step" if speed is not None else "")
+    steps = summary["mean_steps"] * summary["episodes"]
+    return {
+        "failures": ", ".join(f"{k} {v}" for k, v in sorted(summary["failures"].items())) or "none",
+        "touched (median speed at first touch)": touched,
+        "steps slowed": f"{100 * summary['rate_limited_steps'] / steps:.1f}%" if steps else "",
+    }
+
+
 def eval_table(
-    evals: Sequence[Mapping[str, Any]], base: Path
+    evals: Sequence[Mapping[str, Any]], base: Path, outcomes: bool = False
 ) -> tuple[list[str], list[list[Any]], list[str]]:
-    """Columns, rows and alignment of a table with one row per evaluation report."""
+    """Columns, rows and alignment of a table with one row per evaluation report (with `outcomes`, the
+    columns of `outcome_columns` after the extra ones)."""
     if not evals:
         raise ValueError('"evals" is empty')
-    summaries, extra_keys = [], None
+    summaries, extras = [], []
     for i, e in enumerate(evals):
         if "label" not in e:
             raise ValueError(f'evals[{i}] has no "label"')
@@ -108,11 +127,12 @@ def eval_table(
         else:
             raise ValueError(f'evals[{i}] ({e["label"]}) needs "eval_info" (a path) or "summary"')
         summaries.append(summary)
-        keys = list((e.get("extra") or {}).keys())
-        if extra_keys is None:
-            extra_keys = keys
-        elif keys != extra_keys:
-            raise ValueError(f"evals[{i}] has extra columns {keys}, evals[0] has {extra_keys}")
+        extras.append({**(e.get("extra") or {}), **(outcome_columns(summary) if outcomes else {})})
+        if list(extras[-1]) != list(extras[0]):
+            raise ValueError(
+                f"evals[{i}] has extra columns {list(extras[-1])}, evals[0] has {list(extras[0])}"
+            )
+    extra_keys = list(extras[0])
     stages = [s["name"] for s in summaries[0]["per_stage"]]
     for e, s in zip(evals, summaries):
         if [p["name"] for p in s["per_stage"]] != stages:
@@ -122,15 +142,15 @@ def eval_table(
     tasks = sorted({s["task"] for s in summaries})
     episodes = sorted({s["episodes"] for s in summaries})
     what = f"policy ({', '.join(tasks)}, {'/'.join(map(str, episodes))} episodes)"
-    columns = [what, "success", "Wilson 95%", *stages, *(extra_keys or [])]
-    align = ["left", "left", "left", *["left"] * len(stages), *["right"] * len(extra_keys or [])]
+    columns = [what, "success", "Wilson 95%", *stages, *extra_keys]
+    align = ["left", "left", "left", *["left"] * len(stages), *["right"] * len(extra_keys)]
     rows = []
-    for e, s in zip(evals, summaries):
+    for e, s, extra in zip(evals, summaries, extras):
         n, k = s["episodes"], s["successes"]
         lo, hi = s["ci95"]
         row = [e["label"], f"{k}/{n} ({k / n:.0%})" if n else "0/0", f"[{lo:.0%}, {hi:.0%}]"]
         row += [f"{p['reached']}/{n}" for p in s["per_stage"]]
-        row += [(e.get("extra") or {})[key] for key in extra_keys or []]
+        row += [extra[key] for key in extra_keys]
         rows.append(row)
     return columns, rows, align
 
@@ -141,7 +161,7 @@ def render_block(run: Mapping[str, Any], name: str, run_path: str, base: Path) -
     if not isinstance(commit, str) or not re.fullmatch(r"[0-9a-f]{7,40}(-dirty)?", commit):
         raise ValueError(f'{run_path}: "commit" must be a git commit hash (7-40 hex digits), got {commit!r}')
     if "evals" in run:
-        columns, rows, align = eval_table(run["evals"], base)
+        columns, rows, align = eval_table(run["evals"], base, outcomes=bool(run.get("outcomes")))
     elif "columns" in run and "rows" in run:
         columns, rows, align = run["columns"], run["rows"], run.get("align")
     else:

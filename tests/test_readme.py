@@ -117,6 +117,10 @@ def test_rows_from_eval_reports(tmp_path):
     assert "| DECO | 0/2 (0%) | [0%, 66%] | 2/2 | 1/2 | 0/2 | 10 |" in block
     assert "| DECO.p | 2/2 (100%) | [34%, 100%] | 2/2 | 2/2 | 2/2 | 2 |" in block
     assert "commit `abcdef1-dirty`" in block
+    block = readme_tables.render_block({**run, "outcomes": True}, "quickstart", "run.json", tmp_path)
+    assert "| trainable params | failures | touched (median speed at first touch) | steps slowed |" in block
+    assert "| DECO | 0/2 (0%) | [0%, 66%] | 2/2 | 1/2 | 0/2 | 10 | timeout 2 |  | 0.0% |" in block
+    assert "| DECO.p | 2/2 (100%) | [34%, 100%] | 2/2 | 2/2 | 2/2 | 2 | none |  | 0.0% |" in block
 
 
 def test_refuses_bad_input(tmp_path):

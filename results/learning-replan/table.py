@@ -1,6 +1,6 @@
 """The README's `replan` table: the evaluations in this folder (each an eval_info.json, as `deco bench
-learning` and `deco eval` write it) as `benchmarks/readme_tables.py` "evals" rows, with the failures, the
-contacts and the servo-limited steps of each summary as extra columns.
+learning` and `deco eval` write it) as `benchmarks/readme_tables.py` "evals" rows, with its outcome columns
+(the failures, the contacts and the servo-limited steps of each summary).
 
     python results/learning-replan/table.py > results/learning-replan/replan.readme.json
     python benchmarks/readme_tables.py replan results/learning-replan/replan.readme.json
@@ -67,19 +67,6 @@ NOTE = (
 )
 
 
-def extra(folder: str) -> dict[str, str]:
-    s = json.loads((HERE / folder / "eval_info.json").read_text())["summary"]
-    c = s["contact"]
-    speed = c["first_touch_speed_median"]
-    slowed = s["rate_limited_steps"] / (s["mean_steps"] * s["episodes"])
-    return {
-        "failures": ", ".join(f"{k} {v}" for k, v in sorted(s["failures"].items())) or "none",
-        "touched (median speed at first touch)": f"{c['touched_episodes']}"
-        + (f", {speed:.1f} mm/step" if speed is not None else ""),
-        "steps slowed": f"{100 * slowed:.1f}%",
-    }
-
-
 def main() -> None:
     table = {
         "commit": "783cecf0e1c3b600d9e3340bb32911ccab1d6226",
@@ -87,10 +74,8 @@ def main() -> None:
         "machine": MACHINE,
         "command": COMMAND,
         "note": NOTE,
-        "evals": [
-            {"label": label, "eval_info": f"{folder}/eval_info.json", "extra": extra(folder)}
-            for label, folder in evals()
-        ],
+        "evals": [{"label": label, "eval_info": f"{folder}/eval_info.json"} for label, folder in evals()],
+        "outcomes": True,
     }
     json.dump(table, sys.stdout, indent=1)
     print()

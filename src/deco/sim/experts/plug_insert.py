@@ -1,8 +1,8 @@
 """The `plug_insert` expert: push the plug down in small steps, stop when the pads feel it seat.
 
 With touch, the force while the plug slides is its friction; when the force rises clearly above that,
-the plug is pressing its sprung seat: the expert backs off a little, holds, and lets go. Blind, the push is a fixed
-depth below the approach point (`push_depth`, m): what a policy without touch can choose.
+the plug is pressing its sprung seat: the expert backs off a little, turns its thumb and lets go. Blind, the push is
+a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
 
 The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
 millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
