@@ -60,16 +60,13 @@ def main() -> None:
             obs, _ = env.reset(seed=seed)
             reset()
             if name == "expert":
-                print(
-                    f"seed {seed}: seat {1000 * task.seat_depth:.1f} mm deep, friction {task.drawn(env.model)['friction']:.1f} N"
-                )
+                friction = task.drawn(env.model)["friction"]
+                print(f"seed {seed}: seat {1000 * task.seat_depth:.1f} mm deep, friction {friction:.1f} N")
                 if args.every:
                     print("  step | palm above cap (mm) | travel - seat (mm) | seat (N) | pads (N) | stage")
             touched = pushed = seated = None
-            touches, was_touching = (
-                0,
-                False,
-            )  # touch-downs: steps whose pads read something after reading nothing
+            touches = 0  # touch-downs: steps whose pads read something after reading nothing
+            was_touching = False
             after: list[tuple[float, float, float]] = []
             step = 0
             while True:
@@ -78,7 +75,7 @@ def main() -> None:
                 d = env.data
                 above = 1000 * (float(d.site_xpos[task.palm][2]) - task.cap_top(d))
                 seat, pads = task.seat_force(d), hand_force(obs, "right")
-                stage = task.evaluate(env.model, d).stage
+                stage = info["stage"]  # the highest reached so far
                 touched = step if touched is None and pads > 0 else touched
                 touches += pads > 0 and not was_touching
                 was_touching = pads > 0
@@ -92,7 +89,10 @@ def main() -> None:
                 if terminated or truncated:
                     break
             end = "success" if info["success"] else info["failure"] or "timeout"
-            line = f"  {name:6s} {end} after {step} steps; first touch {touched} ({touches} touch-downs), pushed {pushed}, seated {seated}"
+            line = (
+                f"  {name:6s} {end} after {step} steps; first touch {touched} ({touches} touch-downs), "
+                f"pushed {pushed}, seated {seated}"
+            )
             if after:
                 a, s, p = np.array(after).T
                 line += (

@@ -121,6 +121,11 @@ def test_rows_from_eval_reports(tmp_path):
     assert "| trainable params | failures | touched (median speed at first touch) | steps slowed |" in block
     assert "| DECO | 0/2 (0%) | [0%, 66%] | 2/2 | 1/2 | 0/2 | 10 | timeout 2 |  | 0.0% |" in block
     assert "| DECO.p | 2/2 (100%) | [34%, 100%] | 2/2 | 2/2 | 2/2 | 2 | none |  | 0.0% |" in block
+    summary = json.loads((tmp_path / "plugin/eval_info.json").read_text())["summary"]
+    summary |= {"contact": {"touched_episodes": 2, "first_touch_speed_median": 0.38}, "rate_limited_steps": 9}
+    one = {"commit": "abcdef1", "outcomes": True, "evals": [{"label": "DECO.p", "summary": summary}]}
+    block = readme_tables.render_block(one, "quickstart", "run.json", tmp_path)
+    assert "| DECO.p | 2/2 (100%) | [34%, 100%] | 2/2 | 2/2 | 2/2 | none | 2, 0.4 mm/step | 50.0% |" in block
 
 
 def test_refuses_bad_input(tmp_path):

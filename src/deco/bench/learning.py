@@ -105,10 +105,11 @@ class Recipe:
                 f"{self.n_action_steps} with chunks {chunks}"
             )
         # the baselines' configs have no action_frame: they predict absolute targets
-        frames = {
-            p.name: getattr(get_preset(p.preset).model, "action_frame", "absolute") for p in self.policies
-        }
-        relative = [name for name, frame in frames.items() if frame == "state"]
+        relative = [
+            p.name
+            for p in self.policies
+            if getattr(get_preset(p.preset).model, "action_frame", None) == "state"
+        ]
         if self.n_action_steps == 1 and relative:
             # Measured on plug_insert (results/learning-replan): 24 of 24 episodes of each relative policy
             # ended in the runtime's state range check, as each chunk's first-action error adds to the state.
