@@ -90,6 +90,25 @@ def test_n_action_steps_is_part_of_the_recipe_and_fits_every_chunk():
             make_recipe(parse(["bench", "learning", *TINY, "--n-action-steps", bad]))
 
 
+def test_contact_weight_is_part_of_the_recipe_and_older_folders_read_as_its_default(tmp_path):
+    parse = build_parser().parse_args
+    assert make_recipe(parse(["bench", "learning", *TINY])).contact_weight == 1.0
+    recipe = make_recipe(parse(["bench", "learning", *TINY, "--contact-weight", "4"]))
+    assert recipe.contact_weight == 4.0
+    with pytest.raises(ValueError, match="contact_weight must be positive"):
+        make_recipe(parse(["bench", "learning", *TINY, "--contact-weight", "0"]))
+    # A folder written before the field existed holds no contact_weight: it ran with the default, 1.
+    plain = replace(recipe, contact_weight=1.0)
+    LearningBenchmark(tmp_path, plain).check_folder()
+    written = json.loads((tmp_path / "recipe.json").read_text())
+    assert written["contact_weight"] == 1.0
+    del written["contact_weight"]
+    (tmp_path / "recipe.json").write_text(json.dumps(written))
+    LearningBenchmark(tmp_path, plain).check_folder()
+    with pytest.raises(ValueError, match="another recipe"):
+        LearningBenchmark(tmp_path, recipe).check_folder()
+
+
 def test_one_action_per_chunk_with_relative_actions_warns():
     relative = (PolicySpec("DECO", "sim-small-rel", 2),)
     with pytest.warns(UserWarning, match="relative to the state"):

@@ -315,6 +315,65 @@ def test_shape_mismatch_names_the_set_keys_that_fix_it(dataset, tmp_path):
         assert r.returncode == 2 and hint in r.stderr, r.stderr[-2000:]
 
 
+def test_weighted_epochs_draw_by_weight_the_same_on_every_rank():
+    from deco.train.optim import StepBatches
+
+    w = torch.tensor([0.0, 1.0, 1.0, 6.0] * 50)
+    layouts = [StepBatches(200, 4, 1, 2, rank, seed=3, weights=w) for rank in (0, 1)]
+    assert layouts[0].steps_per_epoch == 25  # the same steps per epoch as without weights
+    order = layouts[0].epoch_order(0)
+    assert torch.equal(order, layouts[1].epoch_order(0)) and not torch.equal(order, layouts[0].epoch_order(1))
+    kinds = torch.bincount(order % 4, minlength=4).tolist()
+    assert kinds[0] == 0  # weight 0: never drawn
+    assert kinds[3] > 3 * (kinds[1] + kinds[2]) / 2  # 6 times as likely as each weight-1 sample
+    ranks = [sum(layouts[r].micro_batches(0), []) for r in (0, 1)]
+    assert sorted(ranks[0] + ranks[1]) == sorted(order.tolist())  # the ranks split one draw between them
+    for bad in (torch.ones(199), torch.zeros(200), torch.full((200,), -1.0), torch.full((200,), math.nan)):
+        with pytest.raises(ValueError, match="weights"):
+            StepBatches(200, 4, 1, 1, 0, seed=0, weights=bad)
+    with pytest.raises(ValueError, match="contact_weight must be a positive"):
+        TrainConfig(contact_weight=0.0)
+
+
+def test_contact_oversampling_is_recorded_in_the_run(dataset, tmp_path):
+    run = tmp_path / "run"
+    r = deco(
+        "train",
+        "--preset",
+        "debug",
+        "--data",
+        str(dataset),
+        "--out",
+        str(run),
+        "--steps",
+        "2",
+        "--set",
+        "contact_weight=4",
+        *FAST,
+    )
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["train"]["contact_weight"] == 4.0 and 0 < cfg["contact_frames"] <= 42
+    assert "contact oversampling:" in r.stdout
+    r = deco(
+        "train",
+        "--preset",
+        "debug",
+        "--data",
+        str(dataset),
+        "--out",
+        str(tmp_path / "none"),
+        "--steps",
+        "2",
+        "--set",
+        "contact_weight=4",
+        "--set",
+        "contact_change=1e12",
+        *FAST,
+        check=False,
+    )
+    assert r.returncode != 0 and "no contact to oversample" in r.stderr
+
+
 def test_fused_adamw_makes_the_per_tensor_update():
     from deco.train.optim import make_optimizer
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -159,6 +160,15 @@ class TrainConfig:
     resize: Literal["letterbox", "resize"] = "letterbox"  # image fitting
     token_cache: bool = True  # plug-in stage without augmentation: frozen-trunk image tokens computed once
     token_cache_dir: str = ""  # where those tokens are kept; "" = $XDG_CACHE_HOME/deco/image_tokens
+    # Oversampling of contact events (ChunkDataset.contact_events): a frame where the pads' summed reading
+    # (raw units, every taxel) changes by more than contact_change from the frame before, or one within
+    # contact_margin frames of it, is drawn contact_weight times as often as the others (epochs become
+    # draws with replacement); 1 = every frame once per epoch. What touch decides happens in a few frames
+    # of an episode (a seat felt, a latch engaged, a part let go). DECO-Sim: the palm meeting the plug's cap
+    # changes the sum by about 1500, the seat's spring by about 1300 a frame, sliding by under 40.
+    contact_weight: float = 1.0
+    contact_change: float = 300.0
+    contact_margin: int = 2
     seed: int = 0  # global seed; rank r uses seed + r for its data order and noise
     # bf16 autocast of the forward pass (weights, optimiser and the flow's noise stay fp32): "auto" on CUDA
     # only; "bf16" on any device (on a CPU it pays only with AMX); "fp32" never
@@ -180,6 +190,12 @@ class TrainConfig:
             raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if not (math.isfinite(self.contact_weight) and self.contact_weight > 0):
+            raise ValueError(f"contact_weight must be a positive number, got {self.contact_weight}")
+        if self.contact_margin < 0 or self.contact_change < 0:
+            raise ValueError(
+                f"contact_margin and contact_change must be >= 0, got {self.contact_margin}, {self.contact_change}"
+            )
         if self.precision not in ("auto", "fp32", "bf16"):
             raise ValueError(f"precision must be auto, fp32 or bf16, got {self.precision!r}")
         if isinstance(self.compile, bool):  # --set compile=true / false

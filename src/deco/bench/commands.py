@@ -114,6 +114,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "at four times the sampling); a folder holds one recipe",
     )
     p.add_argument(
+        "--contact-weight",
+        type=float,
+        default=None,
+        metavar="W",
+        help="every training draws the contact events (frames where the pads' summed reading changes by "
+        "more than TrainConfig.contact_change, and the 2 frames either side) W times as often as the "
+        "other frames (default 1: each frame once per epoch); a folder holds one recipe",
+    )
+    p.add_argument(
         "--eval-batch",
         type=int,
         default=None,
@@ -143,7 +152,7 @@ def make_recipe(args: argparse.Namespace):
     changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
-    for key in ("demos", "eval_episodes", "n_action_steps"):
+    for key in ("demos", "eval_episodes", "n_action_steps", "contact_weight"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.image_size:

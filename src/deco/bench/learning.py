@@ -74,6 +74,9 @@ class Recipe:
     # as zero (the simulator's pads still read as usual): a gain over the vision policy that survives this
     # is not touch read at run time. Rows "NAME, touch hidden"; cells eval-hidden:NAME:TASK.
     touch_hidden: tuple[str, ...] = ()
+    # Every training draws the frames at or near a contact event this many times as often as the others
+    # (TrainConfig.contact_weight; its change and margin at their defaults); 1 = each frame once per epoch.
+    contact_weight: float = 1.0
 
     def __post_init__(self) -> None:
         from deco.config import get_preset
@@ -96,6 +99,8 @@ class Recipe:
         for p in self.policies:
             if p.base is not None and p.base not in names:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
+        if not self.contact_weight > 0:
+            raise ValueError(f"contact_weight must be positive, got {self.contact_weight}")
         if self.demos < 1 or self.eval_episodes < 1:
             raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")
         chunks = {p.name: get_preset(p.preset).model.chunk_size for p in self.policies}
@@ -222,12 +227,16 @@ class LearningBenchmark:
         return result
 
     # ---- cells -------------------------------------------------------------------------------------
-    def run(self, cells: list[str] | None = None) -> dict:
+    def check_folder(self) -> None:
+        """Refuse an output folder that holds a run of another recipe (and write this recipe's file into a
+        new one): what every cell shares must not change between runs into one folder; policies may be
+        added, but not trained otherwise under the same name."""
         self.out.mkdir(parents=True, exist_ok=True)
-        # What every cell shares must not change between runs into one folder; policies may be added.
         recipe_file = self.out / "recipe.json"
         shared = {k: v for k, v in _recipe_json(self.recipe).items() if k not in ("policies", "touch_hidden")}
-        if recipe_file.is_file() and json.loads(recipe_file.read_text()) != shared:
+        # a folder written before a field existed ran with that field's default
+        defaults = {k: v for k, v in _recipe_json(Recipe()).items() if k in shared}
+        if recipe_file.is_file() and {**defaults, **json.loads(recipe_file.read_text())} != shared:
             raise ValueError(
                 f"{self.out} holds a benchmark run with another recipe ({recipe_file}: "
                 f"{recipe_file.read_text()}); use another --out or remove it"
@@ -247,6 +256,9 @@ class LearningBenchmark:
                     f"with seed {done.get('seed', 0)}, the recipe asks for {p.preset} for {p.steps} steps "
                     f"with seed {p.seed}"
                 )
+
+    def run(self, cells: list[str] | None = None) -> dict:
+        self.check_folder()
         todo = select_cells(self.recipe, cells)
         version = code_version()  # the code this process runs: a checkout changed meanwhile is not it
         for i, cell in enumerate(todo, 1):
@@ -318,6 +330,7 @@ class LearningBenchmark:
             # The plug-in stage trains on cached image tokens of the frozen trunk: no augmentation.
             augment=preset.train.augment and preset.train.stage != "plugin",
             num_workers=min(preset.train.num_workers, 1),
+            contact_weight=self.recipe.contact_weight,
         )
         resume = latest_checkpoint(run) is not None
         trainer = Trainer(

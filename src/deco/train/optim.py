@@ -94,11 +94,31 @@ class StepBatches:
     Each epoch is a seeded permutation of the samples, cut into global batches of
     batch_size * grad_accum * world_size. Within a global batch, micro-batch m of rank r takes slice
     (m * world + r); a single process with the same global batch sees the same samples per step.
+
+    With `weights` (one non-negative number per sample), an epoch is instead `num_samples` seeded draws
+    with replacement, sample i drawn with probability weights[i] / sum(weights): the same number of
+    steps per epoch, the same on every rank.
     """
 
     def __init__(
-        self, num_samples: int, batch_size: int, grad_accum: int, world_size: int, rank: int, seed: int
+        self,
+        num_samples: int,
+        batch_size: int,
+        grad_accum: int,
+        world_size: int,
+        rank: int,
+        seed: int,
+        weights: torch.Tensor | None = None,
     ) -> None:
+        if weights is not None:
+            weights = torch.as_tensor(weights, dtype=torch.float64)
+            if weights.shape != (num_samples,):
+                raise ValueError(
+                    f"weights must have one entry per sample ({num_samples}), got {tuple(weights.shape)}"
+                )
+            if not torch.isfinite(weights).all() or (weights < 0).any() or weights.sum() <= 0:
+                raise ValueError("weights must be finite, non-negative and not all zero")
+        self.weights = weights
         self.num_samples = num_samples
         self.batch_size, self.grad_accum = batch_size, grad_accum
         self.world_size, self.rank, self.seed = world_size, rank, seed
@@ -115,6 +135,8 @@ class StepBatches:
 
     def epoch_order(self, epoch: int) -> torch.Tensor:
         g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
+        if self.weights is not None:
+            return torch.multinomial(self.weights, self.num_samples, replacement=True, generator=g)
         return torch.randperm(self.num_samples, generator=g)
 
     def micro_batches(self, epoch: int, start_step: int = 0) -> Iterator[list[int]]:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
@@ -207,6 +208,7 @@ class Trainer:
             schedule=cfg.schedule,
             time_sampling=cfg.time_sampling,
         ).to(w.device)
+        weights = self._contact_weights()  # from the taxels, before the token cache wraps the set
         if cfg.stage == "plugin" and cfg.token_cache and not cfg.augment:
             self._cache_image_tokens()
         if w.distributed and w.device.type == "cuda":
@@ -217,7 +219,7 @@ class Trainer:
         params = [p for p in self.policy.parameters() if p.requires_grad]
         self.optimizer = make_optimizer(params, cfg)
         self.batches = StepBatches(
-            len(self.train_set), cfg.batch_size, cfg.grad_accum, w.size, w.rank, cfg.seed
+            len(self.train_set), cfg.batch_size, cfg.grad_accum, w.size, w.rank, cfg.seed, weights=weights
         )
         self.total_steps = spec.steps or (spec.epochs or 1) * self.batches.steps_per_epoch
         self.scheduler = make_scheduler(self.optimizer, self.total_steps, cfg)
@@ -244,6 +246,28 @@ class Trainer:
             write_json(self.out / "config.json", self.run_config())
             write_json(self.out / "stats.json", self.stats)
         self.logger = RunLogger(self.out, enabled=w.is_main, wandb=cfg.wandb, config=self.run_config())
+
+    def _contact_weights(self) -> torch.Tensor | None:
+        """Each training sample's weight in the epoch's draws: contact_weight at and near contact events,
+        1 elsewhere (None: every sample once per epoch)."""
+        cfg = self.cfg
+        self.contact_frames = None
+        if cfg.contact_weight == 1.0:
+            return None
+        events = self.train_set.contact_events(cfg.contact_change, cfg.contact_margin)
+        if not events.any():
+            raise ValueError(
+                f"contact_weight={cfg.contact_weight}: the pads' reading never changes by more than "
+                f"contact_change={cfg.contact_change} in the training episodes; there is no contact to oversample"
+            )
+        self.contact_frames = n = int(events.sum())
+        if self.world.is_main:
+            drawn = cfg.contact_weight * n / (cfg.contact_weight * n + len(events) - n)
+            print(
+                f"contact oversampling: {n} of {len(events)} training frames at or within {cfg.contact_margin} "
+                f"of a contact event, weight {cfg.contact_weight:g}: {100 * drawn:.0f}% of the draws"
+            )
+        return torch.from_numpy(np.where(events, cfg.contact_weight, 1.0))
 
     def _cache_image_tokens(self) -> None:
         """The frozen trunk's image tokens, computed once per frame (deco.train.token_cache)."""
@@ -281,6 +305,7 @@ class Trainer:
             "steps": self.total_steps,
             "world_size": self.world.size,
             "global_batch": self.batches.global_batch,
+            "contact_frames": self.contact_frames,
             "train_episodes": self.train_eps,
             "val_episodes": self.val_eps,
             "params_total": count_parameters(self.model),
