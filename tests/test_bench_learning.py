@@ -109,6 +109,16 @@ def test_contact_weight_is_part_of_the_recipe_and_older_folders_read_as_its_defa
         LearningBenchmark(tmp_path, recipe).check_folder()
 
 
+def test_plugin_steps_set_only_the_plug_in_policies():
+    parse = build_parser().parse_args
+    recipe = make_recipe(
+        parse(["bench", "learning", *TINY, "--policies", "DECO", "DECO.p", "DECO.p@1", "--plugin-steps", "7"])
+    )
+    assert [(p.name, p.steps) for p in recipe.policies] == [("DECO", 2), ("DECO.p", 7), ("DECO.p@1", 7)]
+    with pytest.raises(ValueError, match="--plugin-steps must be at least 1"):
+        make_recipe(parse(["bench", "learning", *TINY, "--plugin-steps", "0"]))
+
+
 def test_one_action_per_chunk_with_relative_actions_warns():
     relative = (PolicySpec("DECO", "sim-small-rel", 2),)
     with pytest.warns(UserWarning, match="relative to the state"):

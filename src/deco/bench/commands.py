@@ -97,6 +97,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--steps", type=int, default=None, help="training steps of every policy (plug-in: half)")
     p.add_argument(
+        "--plugin-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="training steps of the plug-in policies (DECO.p, its blind control and replicates), over --steps: "
+        "a longer adapter on a base trained before, in the same folder under a new name (NAME@SEED)",
+    )
+    p.add_argument(
         "--image-size",
         type=int,
         nargs=2,
@@ -145,6 +153,10 @@ def make_recipe(args: argparse.Namespace):
         policies = select_policies(policies, args.policies)
     if args.steps is not None:
         policies = [replace(p, steps=max(1, args.steps // 2) if p.base else args.steps) for p in policies]
+    if args.plugin_steps is not None:
+        if args.plugin_steps < 1:
+            raise ValueError(f"--plugin-steps must be at least 1, got {args.plugin_steps}")
+        policies = [replace(p, steps=args.plugin_steps) if p.base else p for p in policies]
     if args.touch_hidden is None:  # what the adapter's gain rests on: touch read at run time, or not
         hidden = [p.name for p in policies if p.name.partition("@")[0] == "DECO.p"]
     else:  # the Recipe checks them
