@@ -211,7 +211,8 @@ def test_contact_events_are_changes_of_the_pads_sum_widened_within_each_episode(
         for e in range(3)
     ]
     change = float(np.median(np.abs(np.diff(totals[1]))))
-    expected = [np.abs(np.diff(t, prepend=0.0)) > change for t in totals]
+    expected = [np.abs(np.diff(t, prepend=t[:1])) > change for t in totals]  # the first frame: never
+    assert not any(e[0] for e in expected)
     np.testing.assert_array_equal(ds.contact_events(change), np.concatenate(expected))
     # no change counts: every frame is an event where the sum moves at all; a huge one finds none
     assert ds.contact_events(1e12).sum() == 0
@@ -220,11 +221,13 @@ def test_contact_events_are_changes_of_the_pads_sum_widened_within_each_episode(
     one[4] = True
     widened = np.convolve(one.astype(int), np.ones(3, dtype=int), "same") > 0
     assert widened.tolist() == [False] * 3 + [True] * 3 + [False] * 3
+    for margin in (1, 2, 5):  # 5: wider than the shortest episode (4 frames)
+        mask = ds.contact_events(change, margin=margin)
+        assert mask.shape == (len(ds),)
+        for e, (lo, n) in enumerate(zip(np.cumsum([0, *LENGTHS[:-1]]), LENGTHS)):
+            near = np.array([expected[e][max(0, i - margin) : i + margin + 1].any() for i in range(n)])
+            np.testing.assert_array_equal(mask[lo : lo + n], near)
     mask = ds.contact_events(change, margin=1)
-    for e, (lo, n) in enumerate(zip(np.cumsum([0, *LENGTHS[:-1]]), LENGTHS)):
-        ev = expected[e]
-        near = np.array([ev[max(0, i - 1) : i + 2].any() for i in range(n)])
-        np.testing.assert_array_equal(mask[lo : lo + n], near)
     # read per sample or held in memory, the same events
     per_sample = ChunkDataset(src, [0, 1, 2], 2, image_size=(16, 16), tactile_in_memory=False)
     np.testing.assert_array_equal(per_sample.contact_events(change, 1), mask)

@@ -315,7 +315,8 @@ def test_shape_mismatch_names_the_set_keys_that_fix_it(dataset, tmp_path):
         assert r.returncode == 2 and hint in r.stderr, r.stderr[-2000:]
 
 
-def test_weighted_epochs_draw_by_weight_the_same_on_every_rank():
+def test_weighted_epochs_draw_by_weight_the_same_on_every_rank(monkeypatch):
+    from deco.train import optim
     from deco.train.optim import StepBatches
 
     w = torch.tensor([0.0, 1.0, 1.0, 6.0] * 50)
@@ -328,6 +329,11 @@ def test_weighted_epochs_draw_by_weight_the_same_on_every_rank():
     assert kinds[3] > 3 * (kinds[1] + kinds[2]) / 2  # 6 times as likely as each weight-1 sample
     ranks = [sum(layouts[r].micro_batches(0), []) for r in (0, 1)]
     assert sorted(ranks[0] + ranks[1]) == sorted(order.tolist())  # the ranks split one draw between them
+    # beyond torch.multinomial's 2^24 categories: the same distribution by inverse CDF
+    monkeypatch.setattr(optim, "MULTINOMIAL_LIMIT", 10)
+    order = StepBatches(200, 4, 1, 1, 0, seed=3, weights=w).epoch_order(0)
+    kinds = torch.bincount(order % 4, minlength=4).tolist()
+    assert len(order) == 200 and kinds[0] == 0 and kinds[3] > 3 * (kinds[1] + kinds[2]) / 2
     for bad in (torch.ones(199), torch.zeros(200), torch.full((200,), -1.0), torch.full((200,), math.nan)):
         with pytest.raises(ValueError, match="weights"):
             StepBatches(200, 4, 1, 1, 0, seed=0, weights=bad)
@@ -354,6 +360,38 @@ def test_contact_oversampling_is_recorded_in_the_run(dataset, tmp_path):
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["train"]["contact_weight"] == 4.0 and 0 < cfg["contact_frames"] <= 42
     assert "contact oversampling:" in r.stdout
+    # the weights reach the batch layout, aligned with the samples, through the plug-in stage's token cache
+    # (every frame of these random taxels is an event but each episode's first)
+    from deco.train.trainer import RunSpec, Trainer
+
+    preset = get_preset("debug-p")
+    cfg = TrainConfig(
+        **{
+            **preset.train.__dict__,
+            "augment": False,
+            "num_workers": 0,
+            "contact_weight": 3.0,
+            "contact_change": 0.0,
+            "contact_margin": 0,
+            "token_cache_dir": str(tmp_path / "tokens"),
+        }
+    )
+    trainer = Trainer(
+        RunSpec(
+            preset="debug-p",
+            model=preset.model,
+            train=cfg,
+            data=str(dataset),
+            out=tmp_path / "plugin",
+            steps=1,
+            init_from=str(latest_checkpoint(run)),
+        )
+    )
+    trainer.setup()
+    events = trainer.train_set.base.contact_events(cfg.contact_change, cfg.contact_margin)
+    assert type(trainer.train_set).__name__ == "TokenDataset"
+    expected = torch.where(torch.from_numpy(events), 3.0, 1.0).double()
+    assert torch.equal(trainer.batches.weights, expected) and 0 < events.sum() < len(events)
     r = deco(
         "train",
         "--preset",

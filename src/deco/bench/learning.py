@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import platform
 import shutil
@@ -99,7 +100,7 @@ class Recipe:
         for p in self.policies:
             if p.base is not None and p.base not in names:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
-        if not self.contact_weight > 0:
+        if not (math.isfinite(self.contact_weight) and self.contact_weight > 0):
             raise ValueError(f"contact_weight must be positive, got {self.contact_weight}")
         if self.demos < 1 or self.eval_episodes < 1:
             raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")

@@ -133,7 +133,8 @@ class ChunkDataset(torch.utils.data.Dataset):
     def contact_events(self, change: float, margin: int = 0) -> np.ndarray:
         """[len(self)] bool: whether sample i's frame is a contact event, a frame where what the pads feel
         changes: their summed reading (every taxel of every sensor, raw units) differs by more than
-        `change` from the previous frame's (the first frame's from zero); or whether it lies within
+        `change` from the previous frame's (an episode's first frame is not one: a resting sensor's offset is
+        not a touch); or whether it lies within
         `margin` frames of one in its episode. Touching, a rise in force, letting go are events; holding
         or sliding at a steady force is not."""
         if not self.source.tactile_sensors:
@@ -146,10 +147,11 @@ class ChunkDataset(torch.utils.data.Dataset):
                 arrays = self.source.episode_arrays(ep)
                 taxels = [arrays[tactile_key(s)] for s in self.source.tactile_sensors]
             total = sum(t.reshape(len(t), -1).astype(np.float64).sum(axis=1) for t in taxels)
-            events = np.abs(np.diff(total, prepend=0.0)) > change
+            events = np.abs(np.diff(total, prepend=total[:1])) > change
             if margin and events.any():  # widened by `margin` frames either side, within the episode
                 kernel = np.ones(2 * margin + 1, dtype=np.int64)
-                events = np.convolve(events.astype(np.int64), kernel, mode="same") > 0
+                near = np.convolve(events.astype(np.int64), kernel, mode="full")
+                events = near[margin : margin + len(events)] > 0
             masks.append(events)
         return np.concatenate(masks)
 

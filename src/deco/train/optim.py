@@ -88,6 +88,9 @@ class EMA:
                 t.copy_(state[n])
 
 
+MULTINOMIAL_LIMIT = 2**24  # categories torch.multinomial draws from at most
+
+
 class StepBatches:
     """Batch indices laid out so that training does not depend on the number of processes.
 
@@ -136,7 +139,12 @@ class StepBatches:
     def epoch_order(self, epoch: int) -> torch.Tensor:
         g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
         if self.weights is not None:
-            return torch.multinomial(self.weights, self.num_samples, replacement=True, generator=g)
+            if self.num_samples <= MULTINOMIAL_LIMIT:
+                return torch.multinomial(self.weights, self.num_samples, replacement=True, generator=g)
+            # the same distribution by inverse CDF, beyond what torch.multinomial takes
+            cdf = self.weights.cumsum(0)
+            u = torch.rand(self.num_samples, generator=g, dtype=torch.float64) * cdf[-1]
+            return torch.searchsorted(cdf, u, right=True).clamp_(max=self.num_samples - 1)
         return torch.randperm(self.num_samples, generator=g)
 
     def micro_batches(self, epoch: int, start_step: int = 0) -> Iterator[list[int]]:
