@@ -217,7 +217,8 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     assert (out / "results.png").stat().st_size > 1000
     table = (out / "results.md").read_text()
     assert "| DECO.p | `lid_press` |" in table
-    header, _, *body = table.splitlines()
+    main_table, _, paired_part = table.partition("\n\n")
+    header, _, *body = main_table.splitlines()
     assert "mean steps" in header and "steps slowed" in header and "first touch" in header
     for line in body:  # every evaluation reports the share of steps the simulator's joint-speed limit slowed
         cells = [c.strip() for c in line.strip("|").split("|")]
@@ -247,6 +248,18 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     info = json.loads((out / "evals" / "DECO.p-touch-hidden" / "lid_press" / "eval_info.json").read_text())
     assert info["hide_touch"] is True and info["policy"] == "DECO.p"
     assert "| DECO.p, touch hidden | `lid_press` |" in table
+    # Each adapter paired on the same seeds with its base and with itself with the touch hidden.
+    assert [(r["a"], r["b"]) for r in results["paired"]] == [
+        ("DECO.p", "DECO"),
+        ("DECO.p", "DECO.p, touch hidden"),
+        ("DECO.p@1", "DECO"),
+        ("DECO.p@1", "DECO.p@1, touch hidden"),
+    ]
+    for r in results["paired"]:
+        a, b = rows[r["a"], "lid_press"]["eval"], rows[r["b"], "lid_press"]["eval"]
+        assert r["seeds"] == 1 and r["both"] + r["only_a"] == a["successes"]
+        assert r["both"] + r["only_b"] == b["successes"]
+    assert "| `lid_press` | DECO.p | DECO.p, touch hidden | 1 |" in paired_part
     # Everything is cached: a second run redoes nothing; --list says so.
     capsys.readouterr()
     assert main(args) == 0

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from deco.eval.report import summarize, wilson_interval, write_report
+from deco.eval.report import paired_outcomes, summarize, wilson_interval, write_report
 from deco.eval.rollout import EpisodeResult
 from deco.eval.video import compose_frame
 
@@ -16,6 +16,23 @@ STAGES = ("a", "b", "c")
 
 def _result(k: int, stage: int, failure: str | None) -> EpisodeResult:
     return EpisodeResult(k, k, stage == 3 and failure is None, stage, STAGES, failure, 100, 1.0)
+
+
+def test_paired_outcomes_split_the_seeds_and_give_the_exact_mcnemar_p():
+    a = {s: s < 34 for s in range(100)}  # seeds 0-33
+    b = {s: s < 19 for s in range(100)}  # seeds 0-18: a wins 15 seeds, loses none
+    r = paired_outcomes(a, b)
+    assert (r["seeds"], r["both"], r["only_a"], r["only_b"]) == (100, 19, 15, 0)
+    assert r["p_mcnemar"] == pytest.approx(2 / 2**15)
+    c = {
+        s: s < 17 or 50 <= s < 65 for s in range(100)
+    }  # 17 shared with a, 15 of its own; a has 17 of its own
+    r = paired_outcomes(a, c)
+    assert (r["both"], r["only_a"], r["only_b"]) == (17, 17, 15)
+    assert r["p_mcnemar"] == pytest.approx(0.860, abs=1e-3)  # scipy.stats.binomtest(15, 32).pvalue
+    assert paired_outcomes(a, a)["p_mcnemar"] == 1.0
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_outcomes(a, {s: True for s in range(1, 101)})
 
 
 def test_wilson_interval_known_values():

@@ -437,21 +437,71 @@ class LearningBenchmark:
                     }
                 )
         record = {t: self.result(f"record:{t}") for t in self.recipe.tasks}
+        paired = self.paired()
         results = {
             "recipe": _recipe_json(self.recipe),
             "machine": _machine(),
             "eval_seed": EVAL_SEED,
             "record": record,
             "rows": rows,
+            "paired": paired,
             "cpu_s_total": sum(
                 r["cpu_s"] for c in cell_names(self.recipe) if (r := self.result(c)) is not None
             ),
         }
         atomic.write_json(self.out / "results.json", results)
-        atomic.write_text(self.out / "results.md", results_table(results))
+        atomic.write_text(self.out / "results.md", results_table(results) + paired_table(paired))
         atomic.write_json(self.out / "results.readme.json", readme_json(results))
         plot_results(results, self.out / "results.png")
         return results
+
+    def _outcomes(self, policy: str, task: str, hide_touch: bool = False) -> dict[int, bool] | None:
+        """seed -> success of one evaluation cell's episodes (None when it has not run)."""
+        kind = "eval-hidden" if hide_touch else "eval"
+        info = self.eval_dir(policy, task, hide_touch) / "eval_info.json"
+        if self.result(f"{kind}:{policy}:{task}") is None or not info.is_file():
+            return None
+        return {int(e["seed"]): bool(e["success"]) for e in json.loads(info.read_text())["episodes"]}
+
+    def paired(self) -> list[dict]:
+        """Each plug-in policy against its base and against itself with the touch hidden, task by task, on
+        the same seeds (deco.eval.report.paired_outcomes): which episodes the adapter wins or loses."""
+        from deco.eval.report import paired_outcomes
+
+        hidden = set(hidden_evals(self.recipe))
+        out = []
+        for p in self.recipe.policies:
+            if p.base is None:
+                continue
+            for t in self.recipe.tasks:
+                mine = self._outcomes(p.name, t)
+                others = [(p.base, self._outcomes(p.base, t))]
+                if (p.name, t) in hidden:
+                    others.append((f"{p.name}, {HIDDEN}", self._outcomes(p.name, t, hide_touch=True)))
+                for label, theirs in others:
+                    if mine is not None and theirs is not None:
+                        out.append({"a": p.name, "b": label, "task": t, **paired_outcomes(mine, theirs)})
+        return out
+
+
+def paired_table(paired: list[dict]) -> str:
+    """The markdown table of `LearningBenchmark.paired` (empty when there is nothing to pair)."""
+    if not paired:
+        return ""
+    lines = [
+        "",
+        "Paired on the same seeds (exact McNemar p: how likely so lopsided a split of the seeds where the two "
+        "differ is if neither is better):",
+        "",
+        "| task | A | B | seeds | both succeed | only A | only B | McNemar p |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in paired:
+        lines.append(
+            f"| `{r['task']}` | {r['a']} | {r['b']} | {r['seeds']} | {r['both']} | {r['only_a']} | {r['only_b']} "
+            f"| {r['p_mcnemar']:.2g} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _cpu_seconds() -> float:

@@ -30,6 +30,22 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def paired_outcomes(a: Mapping[int, bool], b: Mapping[int, bool]) -> dict[str, Any]:
+    """Two policies' successes on the same seeds (seed -> success each): how many seeds both, only `a` and
+    only `b` succeed on, and the exact two-sided McNemar p-value (a sign test on the seeds where they
+    differ: how likely so lopsided a split is if neither policy is better). Seeds run by one only are
+    refused: a paired comparison needs the same episodes."""
+    if set(a) != set(b):
+        missing = sorted(set(a) ^ set(b))
+        raise ValueError(f"paired outcomes need the same seeds; {len(missing)} differ, e.g. {missing[:5]}")
+    both = sum(1 for s in a if a[s] and b[s])
+    only_a = sum(1 for s in a if a[s] and not b[s])
+    only_b = sum(1 for s in a if b[s] and not a[s])
+    n, k = only_a + only_b, min(only_a, only_b)
+    p = min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n) if n else 1.0
+    return {"seeds": len(a), "both": both, "only_a": only_a, "only_b": only_b, "p_mcnemar": p}
+
+
 def summarize(results: Sequence[EpisodeResult], task: str) -> dict[str, Any]:
     """Aggregate episode results into a JSON-able summary with a printable `table`."""
     n = len(results)
