@@ -35,7 +35,12 @@ def run(policy: DecoPolicy, dataset, batch: int, steps: int, seed: int) -> tuple
         dataset, batch_size=batch, shuffle=True, generator=torch.Generator().manual_seed(seed), num_workers=0
     )
     g = torch.Generator().manual_seed(seed)
-    losses, t0, it = [], None, iter(loader)
+
+    def batches():  # epoch after epoch: more steps than one epoch of the synthetic set holds
+        while True:
+            yield from loader
+
+    losses, t0, it = [], None, batches()
     policy.train()
     for i in range(steps + 1):  # the first step is a warm-up
         if i == 1:
