@@ -216,21 +216,16 @@ def test_contact_events_are_changes_of_the_pads_sum_widened_within_each_episode(
     np.testing.assert_array_equal(ds.contact_events(change), np.concatenate(expected))
     # no change counts: every frame is an event where the sum moves at all; a huge one finds none
     assert ds.contact_events(1e12).sum() == 0
-    # widened by one frame either side, never across an episode's end
-    one = np.zeros(9, dtype=bool)
-    one[4] = True
-    widened = np.convolve(one.astype(int), np.ones(3, dtype=int), "same") > 0
-    assert widened.tolist() == [False] * 3 + [True] * 3 + [False] * 3
+    # widened by `margin` frames either side, never across an episode's end
     for margin in (1, 2, 5):  # 5: wider than the shortest episode (4 frames)
         mask = ds.contact_events(change, margin=margin)
         assert mask.shape == (len(ds),)
         for e, (lo, n) in enumerate(zip(np.cumsum([0, *LENGTHS[:-1]]), LENGTHS)):
             near = np.array([expected[e][max(0, i - margin) : i + margin + 1].any() for i in range(n)])
             np.testing.assert_array_equal(mask[lo : lo + n], near)
-    mask = ds.contact_events(change, margin=1)
     # read per sample or held in memory, the same events
     per_sample = ChunkDataset(src, [0, 1, 2], 2, image_size=(16, 16), tactile_in_memory=False)
-    np.testing.assert_array_equal(per_sample.contact_events(change, 1), mask)
+    np.testing.assert_array_equal(per_sample.contact_events(change, 5), mask)
 
 
 def test_bad_episode_at_construction(tmp_path):

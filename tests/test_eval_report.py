@@ -24,9 +24,8 @@ def test_paired_outcomes_split_the_seeds_and_give_the_exact_mcnemar_p():
     r = paired_outcomes(a, b)
     assert (r["seeds"], r["both"], r["only_a"], r["only_b"]) == (100, 19, 15, 0)
     assert r["p_mcnemar"] == pytest.approx(2 / 2**15)
-    c = {
-        s: s < 17 or 50 <= s < 65 for s in range(100)
-    }  # 17 shared with a, 15 of its own; a has 17 of its own
+    # c: 17 seeds shared with a, 15 of its own; a has 17 of its own
+    c = {s: s < 17 or 50 <= s < 65 for s in range(100)}
     r = paired_outcomes(a, c)
     assert (r["both"], r["only_a"], r["only_b"]) == (17, 17, 15)
     assert r["p_mcnemar"] == pytest.approx(0.860, abs=1e-3)  # scipy.stats.binomtest(15, 32).pvalue

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import math
 import os
@@ -342,74 +343,59 @@ def test_weighted_epochs_draw_by_weight_the_same_on_every_rank(monkeypatch):
 
 
 def test_contact_oversampling_is_recorded_in_the_run(dataset, tmp_path):
+    def train(out: Path, *sets: str, check: bool = True) -> subprocess.CompletedProcess:
+        args = ["--set", "contact_weight=4", *(a for kv in sets for a in ("--set", kv))]
+        return deco(
+            "train",
+            "--preset",
+            "debug",
+            "--data",
+            str(dataset),
+            "--out",
+            str(out),
+            "--steps",
+            "2",
+            *args,
+            *FAST,
+            check=check,
+        )
+
     run = tmp_path / "run"
-    r = deco(
-        "train",
-        "--preset",
-        "debug",
-        "--data",
-        str(dataset),
-        "--out",
-        str(run),
-        "--steps",
-        "2",
-        "--set",
-        "contact_weight=4",
-        *FAST,
-    )
+    r = train(run)
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["train"]["contact_weight"] == 4.0 and 0 < cfg["contact_frames"] <= 42
     assert "contact oversampling:" in r.stdout
+    r = train(tmp_path / "none", "contact_change=1e12", check=False)
+    assert r.returncode != 0 and "no contact to oversample" in r.stderr
     # the weights reach the batch layout, aligned with the samples, through the plug-in stage's token cache
     # (every frame of these random taxels is an event but each episode's first)
     from deco.train.trainer import RunSpec, Trainer
 
     preset = get_preset("debug-p")
-    cfg = TrainConfig(
-        **{
-            **preset.train.__dict__,
-            "augment": False,
-            "num_workers": 0,
-            "contact_weight": 3.0,
-            "contact_change": 0.0,
-            "contact_margin": 0,
-            "token_cache_dir": str(tmp_path / "tokens"),
-        }
+    cfg = dataclasses.replace(
+        preset.train,
+        augment=False,
+        num_workers=0,
+        contact_weight=3.0,
+        contact_change=0.0,
+        contact_margin=0,
+        token_cache_dir=str(tmp_path / "tokens"),
     )
-    trainer = Trainer(
-        RunSpec(
-            preset="debug-p",
-            model=preset.model,
-            train=cfg,
-            data=str(dataset),
-            out=tmp_path / "plugin",
-            steps=1,
-            init_from=str(latest_checkpoint(run)),
-        )
+    spec = RunSpec(
+        preset="debug-p",
+        model=preset.model,
+        train=cfg,
+        data=str(dataset),
+        out=tmp_path / "plugin",
+        steps=1,
+        init_from=str(latest_checkpoint(run)),
     )
+    trainer = Trainer(spec)
     trainer.setup()
     events = trainer.train_set.base.contact_events(cfg.contact_change, cfg.contact_margin)
     assert type(trainer.train_set).__name__ == "TokenDataset"
     expected = torch.where(torch.from_numpy(events), 3.0, 1.0).double()
     assert torch.equal(trainer.batches.weights, expected) and 0 < events.sum() < len(events)
-    r = deco(
-        "train",
-        "--preset",
-        "debug",
-        "--data",
-        str(dataset),
-        "--out",
-        str(tmp_path / "none"),
-        "--steps",
-        "2",
-        "--set",
-        "contact_weight=4",
-        "--set",
-        "contact_change=1e12",
-        *FAST,
-        check=False,
-    )
-    assert r.returncode != 0 and "no contact to oversample" in r.stderr
 
 
 def test_fused_adamw_makes_the_per_tensor_update():
