@@ -75,6 +75,13 @@ def test_expert_episodes_succeed_with_videos(tmp_path):
     paths = write_report(results, tmp_path, task="lid_press")
     info = json.loads(paths["eval_info"].read_text())
     assert info["summary"]["successes"] == 2 and len(info["episodes"]) == 2
+    # Each episode's drawn parameters and measures travel into the report, for benchmarks/touch_tracking.py.
+    first = info["episodes"][0]
+    assert set(first["drawn"]) == {"box_x", "box_y", "stop_stiffness"}
+    assert (
+        set(first["measures"]) == {"deepest_past_stop", "peak_press_force"}
+        and first["measures"]["deepest_past_stop"] > 0
+    )
 
 
 def test_failures_are_classified():

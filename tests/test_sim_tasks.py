@@ -217,6 +217,80 @@ def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
     assert all(abs(spring) < 1e-9 for t, _, spring in steps if t < seat - 1e-4)
 
 
+def test_measures_record_how_deep_the_hand_pushed_beside_what_the_reset_drew():
+    """`info["measures"]` follows the hidden mechanics: the touch expert pushes the plug as deep as its seat
+    lies and the blind push as deep as its fixed depth wherever the seat lies; the lid's deepest press past
+    its stop and its peak force are the task's own; `info["drawn"]` is `Task.drawn`."""
+    env = DecoSimEnv("plug_insert", render=False)
+    for seed in (3, 4):
+        info = _rollout(env, make_expert(env), seed)
+        assert info["drawn"] == env.task.drawn(env.model)
+        m = info["measures"]
+        assert env.task.seat_depth - 0.001 < m["deepest_travel"] < env.task.seat_depth + 0.004
+        assert 0 < m["peak_seat_force"] == env.task.peak_force < BREAK_FORCE
+    blind = make_expert(env, blind={"push_depth": 0.010})
+    deep = []
+    for seed in (4, 7):  # seats 25.5 and 21.1 mm deep: the blind push stops short of both
+        deep.append(_rollout(env, blind, seed)["measures"]["deepest_travel"])
+        assert deep[-1] < env.task.seat_depth - 0.005
+    assert max(deep) - min(deep) < 0.001
+    assert env.reset(seed=3)[1]["measures"] == {"deepest_travel": 0.0, "peak_seat_force": 0.0}
+
+    env = DecoSimEnv("lid_press", render=False)
+    info = _rollout(env, make_expert(env), 5)
+    m = info["measures"]
+    assert LATCH_FORCE[0] <= m["peak_press_force"] <= LATCH_FORCE[1]
+    assert m["deepest_past_stop"] > 0 and info["drawn"]["stop_stiffness"] == env.task.stop_stiffness
+    assert DecoSimEnv("pick_place", render=False).reset(seed=0)[1]["measures"] == {}
+
+
+def test_touch_tracking_fits_the_push_depth_against_the_hidden_one(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    rng = np.random.default_rng(0)
+    seats = rng.uniform(*SEAT_DEPTH, size=30)
+
+    def report(name, deepest):
+        episodes = [
+            {
+                "seed": i,
+                "success": bool(i % 2),
+                "drawn": {"seat_depth": float(s)},
+                "measures": {"deepest_travel": float(d)},
+            }
+            for i, (s, d) in enumerate(zip(seats, deepest))
+        ]
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps({"summary": {"task": "plug_insert"}, "episodes": episodes}))
+        return path
+
+    feels = report("feels", seats + 0.001)
+    blind = report("blind", np.full(30, 0.010) + 1e-4 * rng.standard_normal(30))
+    script = Path(__file__).parents[1] / "benchmarks" / "touch_tracking.py"
+    out = tmp_path / "tracking.json"
+    subprocess.run([sys.executable, str(script), str(feels), str(blind), "--json", str(out)],
+                   capture_output=True, text=True, check=True)  # fmt: skip
+    rows = json.loads(out.read_text())["reports"]
+    assert rows[str(feels)]["slope"] == pytest.approx(1.0) and rows[str(feels)]["r"] == pytest.approx(1.0)
+    lo, hi = rows[str(feels)]["ci95"]
+    assert lo == pytest.approx(1.0) and hi == pytest.approx(1.0)
+    assert (
+        abs(rows[str(blind)]["slope"]) < 0.05
+        and rows[str(blind)]["ci95"][0] < 0 < rows[str(blind)]["ci95"][1]
+    )
+    assert sum(b["episodes"] for b in rows[str(blind)]["bins"]) == 30
+    assert sum(b["successes"] for b in rows[str(feels)]["bins"]) == 15
+    old = tmp_path / "old.json"  # a report written before the simulator recorded measures
+    old.write_text(
+        json.dumps({"summary": {"task": "plug_insert"}, "episodes": [{"seed": 0, "success": True}]})
+    )
+    run = subprocess.run([sys.executable, str(script), str(old)], capture_output=True, text=True)
+    assert run.returncode != 0 and "lack drawn['seat_depth'] or measures['deepest_travel']" in run.stderr
+
+
 def test_blind_experts_never_see_the_taxels():
     env = DecoSimEnv("lid_press", render=False)
     blind = make_expert(env, blind={"press_depth": 0.002, "retry_scale": 1.5})

@@ -53,6 +53,10 @@ class EpisodeResult:
     # not reported) and the largest force each hand's pads read ({} when not reported).
     first_touch: dict[str, Any] | None = None
     peak_pad_force: dict[str, float] = field(default_factory=dict)
+    # What the episode's reset drew (the task's hidden and visible parameters) and what the episode did to
+    # its hidden mechanics (the deepest push, the largest force...): {} when the simulator did not report it.
+    drawn: dict[str, float] = field(default_factory=dict)
+    measures: dict[str, float] = field(default_factory=dict)
 
     def reached(self, i: int) -> bool:
         """Whether stage i (0-based) was reached: from its own condition when known, else cumulatively."""
@@ -309,6 +313,8 @@ class _Rollout:
             rate_limited_steps=int(info.get("rate_limited_steps", 0)),
             first_touch=info.get("first_touch"),
             peak_pad_force=dict(info.get("peak_pad_force") or {}),
+            drawn={k: float(v) for k, v in (info.get("drawn") or {}).items()},
+            measures={k: float(v) for k, v in (info.get("measures") or {}).items()},
         )
 
 

@@ -5,7 +5,8 @@
            "observation.tactile.right": float32 [1062], "task_index": int}
     info = {"success": bool, "stage": int, "stages": tuple[str, ...], "failure": str | None, "step": int,
             "stages_reached": list[bool], "rate_limited": int, "rate_limited_steps": int,
-            "first_touch": dict | None, "peak_pad_force": {"left": float, "right": float}}
+            "first_touch": dict | None, "peak_pad_force": {"left": float, "right": float},
+            "drawn": dict[str, float], "measures": dict[str, float]}
 
 `stage` counts completed stages cumulatively (the furthest stage held so far); `stages_reached[i]` says
 whether stage i's own condition held at any step, whatever happened to the stages before it.
@@ -23,7 +24,10 @@ How the hands meet things, for judging a policy beside its expert: `info["first_
 pads of either hand first read anything, then {"hand", "step", "speed" (mm per control step: how far that
 hand's palm moved over the step that brought the touch), "force" (N the pads read then)};
 `info["peak_pad_force"]` is the largest force (N) each hand's pads have read this episode. The force is
-the pads' reading (`deco.sim.tactile.pad_force`), as an expert reads it.
+the pads' reading (`deco.sim.tactile.pad_force`), as an expert reads it. `info["drawn"]` is what the
+episode's reset drew (`Task.drawn`: positions, the hidden depth or stiffness...) and `info["measures"]` what
+the episode has done to those hidden mechanics so far (`Task.measures`: the deepest push, the largest
+force on the seat...): together they say whether a policy acted on what only its pads could tell it.
 """
 
 from __future__ import annotations
@@ -255,6 +259,8 @@ class DecoSimEnv:
             "rate_limited_steps": self.rate_limited_steps,
             "first_touch": None if self.first_touch is None else dict(self.first_touch),
             "peak_pad_force": dict(self.peak_pad_force),
+            "drawn": self.task.drawn(self.model),
+            "measures": self.task.measures(self.model, self.data),
         }
 
     def _couple_fingers(self) -> None:

@@ -60,6 +60,11 @@ class Task:
         """What the last `reset` drew: the episode's hidden and visible random parameters, by name."""
         return {}
 
+    def measures(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        """What the episode has done so far to the mechanics `drawn` hides (the deepest push, the largest
+        force...), by name: set beside what was drawn, whether a policy acted on what only touch tells."""
+        return {}
+
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Task mechanics that run once per control step (latches and the like)."""
 

@@ -123,6 +123,7 @@ class LidPress(Task):
         self.latched = False
         self.jammed = False
         self.peak_force = 0.0
+        self.deepest = 0.0
         self._in_band = 0
         self._over = 0
 
@@ -150,9 +151,14 @@ class LidPress(Task):
     def lid_down(self, data: mujoco.MjData) -> bool:
         return bool(data.qpos[self.qadr] < -LID_TRAVEL + AT_STOP)
 
+    def measures(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        # A policy that feels the band presses deeper on a softer stop; one that cannot, as deep on any.
+        return {"deepest_past_stop": self.deepest, "peak_press_force": self.peak_force}
+
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         if self.jammed:
             return
+        self.deepest = max(self.deepest, self.depth_past_stop(data))
         force = self.press_force(data)
         self.peak_force = max(self.peak_force, force)
         lo, hi = LATCH_FORCE

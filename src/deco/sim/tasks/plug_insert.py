@@ -107,6 +107,7 @@ class PlugInsert(Task):
         self.seated = False
         self.broken = False
         self.peak_force = 0.0
+        self.deepest = 0.0
         self._over = 0
 
     def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
@@ -126,9 +127,15 @@ class PlugInsert(Task):
     def travel(self, data: mujoco.MjData) -> float:
         return float(-data.qpos[self.qadr])
 
+    def measures(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        # A policy that feels the seat pushes as deep as the seat lies; one that cannot pushes as deep
+        # wherever it lies.
+        return {"deepest_travel": self.deepest, "peak_seat_force": self.peak_force}
+
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         if self.broken:
             return
+        self.deepest = max(self.deepest, self.travel(data))
         force = self.seat_force(data)
         self.peak_force = max(self.peak_force, force)
         self._over = self._over + 1 if force > BREAK_FORCE else 0
