@@ -2,15 +2,21 @@
 against what the policy did to it, from `deco eval` (or `deco sim expert --out`) reports.
 
     python benchmarks/touch_tracking.py EVAL_INFO.json [EVAL_INFO.json ...] [--x NAME] [--y NAME] [--bins 3]
+        [--labels NAME ...] [--markdown TABLE.md] [--json OUT.json]
 
 The reports' episodes carry `drawn` (`Task.drawn`) and `measures` (`Task.measures`). The defaults per task:
 
 - `plug_insert`: how deep the seat lies (mm) against how deep the plug went (mm). A hand that stops when
-  its pads feel the seat pushes as deep as the seat lies, a slope near 1 (the touch expert); one that
-  cannot feel it pushes to a depth of its own wherever the seat lies, a slope near 0 (the blind expert);
-- `lid_press`: the stop's stiffness (log10 N/m) against how far past the stop the lid went (mm): with the
-  latch at one force, a hand that feels it presses a soft stop deeper (a negative slope); a blind one
-  presses every stop alike (0).
+  its pads feel the seat pushes as deep as the seat lies, a slope near 1; one that cannot feel it pushes
+  to a depth of its own wherever the seat lies, a slope near 0 (only the shallow seats stop it short);
+- `lid_press`: the stop's stiffness (log10 N/m) against how far past the stop the lid went (mm). A hand that
+  feels the latch's force presses a soft stop much deeper than a stiff one; a blind hand's fixed press goes
+  somewhat deeper on a soft stop too (its servo gives way on a stiff one), so compare with the blind
+  expert's slope, not with 0. `--y peak_press_force` is the cleaner reading there: flat with touch (the
+  band's force on every stop), rising with the stiffness without it.
+
+Compare a policy with the touch expert (`deco sim expert --task T --seed 100000 --out DIR`) and the blind
+expert (`--blind`) on the same seeds.
 
 Success counts say whether a policy did the task; this says whether its push depended on the hidden depth
 at all, episode by episode, which is what an adapter that reads the pads should add to a vision base that
@@ -54,8 +60,8 @@ def bootstrap_slope(
     return float(lo), float(hi)
 
 
-def tracking(episodes: list[dict], x_name: str, y_name: str, x_scale: str, y_scale: str, bins: int) -> dict:
-    """The slope, its interval, r and the binned medians of one report's episodes."""
+def values(episodes: list[dict], x_name: str, y_name: str, x_scale: str, y_scale: str):
+    """Per episode: x (drawn), y (measured), success; a clear error for reports that lack them."""
     missing = [
         e["seed"] for e in episodes if x_name not in e.get("drawn", {}) or y_name not in e.get("measures", {})
     ]
@@ -69,10 +75,14 @@ def tracking(episodes: list[dict], x_name: str, y_name: str, x_scale: str, y_sca
     ok = np.array([bool(e["success"]) for e in episodes])
     if len(x) < 3 or np.ptp(x) == 0:
         raise SystemExit(f"need at least 3 episodes with different {x_name}; got {len(x)}")
-    b = slope(x, y)
+    return x, y, ok
+
+
+def tracking(x: np.ndarray, y: np.ndarray, ok: np.ndarray, edges: np.ndarray) -> dict:
+    """The slope, its interval, r, and per bin (between `edges`) the median y and the successes."""
     lo, hi = bootstrap_slope(x, y)
     r = float(np.corrcoef(x, y)[0, 1]) if np.ptp(y) > 0 else 0.0
-    edges = np.linspace(x.min(), x.max(), bins + 1)
+    bins = len(edges) - 1
     which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
     rows = []
     for k in range(bins):
@@ -85,7 +95,7 @@ def tracking(episodes: list[dict], x_name: str, y_name: str, x_scale: str, y_sca
                 "successes": int(ok[sel].sum()),
             }
         )
-    return {"episodes": len(x), "slope": b, "ci95": [lo, hi], "r": r, "bins": rows}
+    return {"episodes": len(x), "slope": slope(x, y), "ci95": [lo, hi], "r": r, "bins": rows}
 
 
 def main() -> None:
@@ -97,9 +107,15 @@ def main() -> None:
     ap.add_argument("--y-scale", choices=sorted(SCALES), default=None)
     ap.add_argument("--bins", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
+    ap.add_argument(
+        "--labels", nargs="+", default=None, help="a name per report for --markdown (default: paths)"
+    )
+    ap.add_argument("--markdown", type=Path, default=None, help="also write a table, a row per report")
     args = ap.parse_args()
     if args.bins < 1:
         raise SystemExit("--bins must be at least 1")
+    if args.labels is not None and len(args.labels) != len(args.reports):
+        raise SystemExit(f"--labels gives {len(args.labels)} names for {len(args.reports)} reports")
     reports = {str(p): json.loads(p.read_text()) for p in args.reports}
     tasks = {r["summary"]["task"] for r in reports.values()}
     if len(tasks) != 1:
@@ -113,8 +129,11 @@ def main() -> None:
     y_scale = args.y_scale or (default[3] if y_name == default[1] else "raw")
     print(f"{task}: {y_name} ({y_scale}) against {x_name} ({x_scale})")
     out = {"task": task, "x": x_name, "y": y_name, "x_scale": x_scale, "y_scale": y_scale, "reports": {}}
-    for path, report in reports.items():
-        t = tracking(report["episodes"], x_name, y_name, x_scale, y_scale, args.bins)
+    data = {path: values(r["episodes"], x_name, y_name, x_scale, y_scale) for path, r in reports.items()}
+    every_x = np.concatenate([x for x, _, _ in data.values()])
+    edges = np.linspace(every_x.min(), every_x.max(), args.bins + 1)  # the same bins for every report
+    for path, (x, y, ok) in data.items():
+        t = tracking(x, y, ok, edges)
         out["reports"][path] = t
         lo, hi = t["ci95"]
         print(
@@ -129,6 +148,35 @@ def main() -> None:
             )
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
+    if args.markdown:
+        labels = args.labels or [str(p) for p in args.reports]
+        args.markdown.write_text(markdown(out, labels))
+
+
+def markdown(out: dict, labels: list[str]) -> str:
+    """A row per report: the slope with its interval, r, and per bin of x the median y and the successes."""
+    first = next(iter(out["reports"].values()))
+    unit = {"mm": " mm", "log10": " (log10)", "raw": ""}
+    bins = [
+        f"{out['x']} {b['range'][0]:.1f}-{b['range'][1]:.1f}{unit[out['x_scale']]}" for b in first["bins"]
+    ]
+    head = ["policy", "episodes", f"slope of {out['y']} on {out['x']} [95%]", "r", *bins]
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    for label, t in zip(labels, out["reports"].values()):
+        lo, hi = t["ci95"]
+        cells = [
+            "-"
+            if b["median_y"] is None
+            else f"{b['median_y']:.1f}{unit[out['y_scale']]}, {b['successes']}/{b['episodes']}"
+            for b in t["bins"]
+        ]
+        lines.append(
+            f"| {label} | {t['episodes']} | {t['slope']:.2f} [{lo:.2f}, {hi:.2f}] | {t['r']:.2f} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    note = f"Per bin of {out['x']}: the median {out['y']}, and the successes of the bin's episodes."
+    return "\n".join(lines) + "\n\n" + note + "\n"
 
 
 if __name__ == "__main__":

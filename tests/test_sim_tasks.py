@@ -271,8 +271,10 @@ def test_touch_tracking_fits_the_push_depth_against_the_hidden_one(tmp_path):
     blind = report("blind", np.full(30, 0.010) + 1e-4 * rng.standard_normal(30))
     script = Path(__file__).parents[1] / "benchmarks" / "touch_tracking.py"
     out = tmp_path / "tracking.json"
-    subprocess.run([sys.executable, str(script), str(feels), str(blind), "--json", str(out)],
-                   capture_output=True, text=True, check=True)  # fmt: skip
+    table = tmp_path / "tracking.md"
+    subprocess.run([sys.executable, str(script), str(feels), str(blind), "--json", str(out), "--markdown",
+                    str(table), "--labels", "feels", "blind"], capture_output=True, text=True, check=True)  # fmt: skip
+    assert "| feels | 30 | 1.00 [1.00, 1.00] | 1.00 |" in table.read_text()
     rows = json.loads(out.read_text())["reports"]
     assert rows[str(feels)]["slope"] == pytest.approx(1.0) and rows[str(feels)]["r"] == pytest.approx(1.0)
     lo, hi = rows[str(feels)]["ci95"]
@@ -289,6 +291,10 @@ def test_touch_tracking_fits_the_push_depth_against_the_hidden_one(tmp_path):
     )
     run = subprocess.run([sys.executable, str(script), str(old)], capture_output=True, text=True)
     assert run.returncode != 0 and "lack drawn['seat_depth'] or measures['deepest_travel']" in run.stderr
+    run = subprocess.run(
+        [sys.executable, str(script), str(feels), "--labels", "a", "b"], capture_output=True, text=True
+    )
+    assert run.returncode != 0 and "--labels gives 2 names for 1 reports" in run.stderr
 
 
 def test_blind_experts_never_see_the_taxels():
