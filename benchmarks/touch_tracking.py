@@ -8,7 +8,8 @@ The reports' episodes carry `drawn` (`Task.drawn`) and `measures` (`Task.measure
 
 - `plug_insert`: how deep the seat lies (mm) against how deep the plug went (mm). A hand that stops when
   its pads feel the seat pushes as deep as the seat lies, a slope near 1; one that cannot feel it pushes
-  to a depth of its own wherever the seat lies, a slope near 0 (only the shallow seats stop it short);
+  to a depth of its own wherever the seat lies, a slope near 0 (its travel follows the seat only where a
+  shallow seat stops the plug first);
 - `lid_press`: the stop's stiffness (log10 N/m) against how far past the stop the lid went (mm). A hand that
   feels the latch's force presses a soft stop much deeper than a stiff one; a blind hand's fixed press goes
   somewhat deeper on a soft stop too (its servo gives way on a stiff one), so compare with the blind
@@ -116,6 +117,8 @@ def main() -> None:
         raise SystemExit("--bins must be at least 1")
     if args.labels is not None and len(args.labels) != len(args.reports):
         raise SystemExit(f"--labels gives {len(args.labels)} names for {len(args.reports)} reports")
+    if len(set(map(str, args.reports))) != len(args.reports):
+        raise SystemExit("a report is given twice")
     reports = {str(p): json.loads(p.read_text()) for p in args.reports}
     tasks = {r["summary"]["task"] for r in reports.values()}
     if len(tasks) != 1:

@@ -295,6 +295,10 @@ def test_touch_tracking_fits_the_push_depth_against_the_hidden_one(tmp_path):
         [sys.executable, str(script), str(feels), "--labels", "a", "b"], capture_output=True, text=True
     )
     assert run.returncode != 0 and "--labels gives 2 names for 1 reports" in run.stderr
+    run = subprocess.run(
+        [sys.executable, str(script), str(feels), str(feels)], capture_output=True, text=True
+    )
+    assert run.returncode != 0 and "a report is given twice" in run.stderr
 
 
 def test_blind_experts_never_see_the_taxels():
