@@ -15,48 +15,30 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 ROOT = HERE.parents[1]
+EXPERTS = "results/touch-tracking/experts"
+C4 = "results/learning-contact4/measured"  # the contact-oversampling run (40 demos), evaluated again
+D120 = "results/learning-data120/evals"
+
+
+def cell(folder: str, policy: str) -> str:
+    """A learning-benchmark evaluation cell's report."""
+    return f"{folder}/{policy}/plug_insert/eval_info.json"
+
+
 # (row label, its training, the eval_info.json relative to the repository), in the table's order
 REPORTS = [
-    (
-        "touch expert",
-        "scripted, reads the pads",
-        "results/touch-tracking/experts/expert_plug_insert/eval_info.json",
-    ),
-    (
-        "blind expert",
-        "scripted, best fixed push",
-        "results/touch-tracking/experts/blind_plug_insert/eval_info.json",
-    ),
-    ("DECO", "40 demos", "results/learning-contact4/measured/evals/DECO/plug_insert/eval_info.json"),
-    ("DECO.p", "40 demos", "results/learning-contact4/measured/evals/DECO.p/plug_insert/eval_info.json"),
-    (
-        "DECO.p, touch hidden",
-        "40 demos",
-        "results/learning-contact4/measured/evals/DECO.p-touch-hidden/plug_insert/eval_info.json",
-    ),
-    (
-        "DECO.p at step 1000",
-        "40 demos",
-        "results/learning-contact4/measured/along/step_0001000/eval_info.json",
-    ),
-    (
-        "DECO.p at step 1500",
-        "40 demos",
-        "results/learning-contact4/measured/along/step_0001500/eval_info.json",
-    ),
-    ("DECO", "120 demos", "results/learning-data120/evals/DECO/plug_insert/eval_info.json"),
-    ("DECO.p", "120 demos", "results/learning-data120/evals/DECO.p/plug_insert/eval_info.json"),
-    (
-        "DECO.p, touch hidden",
-        "120 demos",
-        "results/learning-data120/evals/DECO.p-touch-hidden/plug_insert/eval_info.json",
-    ),
-    ("DECO.p@1", "120 demos", "results/learning-data120/evals/DECO.p@1/plug_insert/eval_info.json"),
-    (
-        "DECO.p@1, touch hidden",
-        "120 demos",
-        "results/learning-data120/evals/DECO.p@1-touch-hidden/plug_insert/eval_info.json",
-    ),
+    ("touch expert", "scripted, reads the pads", f"{EXPERTS}/expert_plug_insert/eval_info.json"),
+    ("blind expert", "scripted, best fixed push", f"{EXPERTS}/blind_plug_insert/eval_info.json"),
+    ("DECO", "40 demos", cell(f"{C4}/evals", "DECO")),
+    ("DECO.p", "40 demos", cell(f"{C4}/evals", "DECO.p")),
+    ("DECO.p, touch hidden", "40 demos", cell(f"{C4}/evals", "DECO.p-touch-hidden")),
+    ("DECO.p at step 1000", "40 demos", f"{C4}/along/step_0001000/eval_info.json"),
+    ("DECO.p at step 1500", "40 demos", f"{C4}/along/step_0001500/eval_info.json"),
+    ("DECO", "120 demos", cell(D120, "DECO")),
+    ("DECO.p", "120 demos", cell(D120, "DECO.p")),
+    ("DECO.p, touch hidden", "120 demos", cell(D120, "DECO.p-touch-hidden")),
+    ("DECO.p@1", "120 demos", cell(D120, "DECO.p@1")),
+    ("DECO.p@1, touch hidden", "120 demos", cell(D120, "DECO.p@1-touch-hidden")),
 ]
 TRACKING = HERE / "plug_insert.json"  # written by benchmarks/touch_tracking.py --json over REPORTS
 
