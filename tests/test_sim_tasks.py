@@ -217,6 +217,27 @@ def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
     assert all(abs(spring) < 1e-9 for t, _, spring in steps if t < seat - 1e-4)
 
 
+def test_touchdowns_count_each_time_the_hand_comes_back_onto_the_plug():
+    """A hand lifted off the cap mid-push and brought down again has touched down twice; the steps in
+    between are not pressed steps, and a palm left resting on the cap does not count as touching down."""
+    env = DecoSimEnv("plug_insert", render=False)
+    expert = make_expert(env)
+    obs, info = env.reset(seed=3)
+    expert.reset()
+    actions = []
+    while info["measures"]["pressed_steps"] < 5:
+        actions.append(expert.select_action(obs))
+        obs, _, _, _, info = env.step(actions[-1])
+    assert info["measures"]["touchdowns"] == 1
+    above = actions[-15]  # the slow push 10 steps before the palm met the cap, a few mm above it
+    for _ in range(15):
+        obs, _, _, _, info = env.step(above)
+    assert info["measures"]["touchdowns"] == 1 and info["measures"]["pressed_steps"] == 5
+    for _ in range(30):  # back down and resting there (its contact at the cap flickers)
+        obs, _, _, _, info = env.step(actions[-1])
+    assert info["measures"]["touchdowns"] == 2 and info["measures"]["pressed_steps"] > 5
+
+
 def test_measures_record_how_deep_the_hand_pushed_beside_what_the_reset_drew():
     """`info["measures"]` follows the hidden mechanics: the touch expert pushes the plug as deep as its seat
     lies and the blind push as deep as its fixed depth wherever the seat lies; the lid's deepest press past
@@ -228,13 +249,16 @@ def test_measures_record_how_deep_the_hand_pushed_beside_what_the_reset_drew():
         m = info["measures"]
         assert env.task.seat_depth - 0.001 < m["deepest_travel"] < env.task.seat_depth + 0.004
         assert 0 < m["peak_seat_force"] == env.task.peak_force < BREAK_FORCE
+        # one push, the palm on the cap from the first touch to the release
+        assert m["touchdowns"] == 1 and m["pressed_steps"] > 20
     blind = make_expert(env, blind={"push_depth": 0.010})
     deep = []
     for seed in (4, 7):  # seats 25.5 and 21.1 mm deep: the blind push stops short of both
         deep.append(_rollout(env, blind, seed)["measures"]["deepest_travel"])
         assert deep[-1] < env.task.seat_depth - 0.005
     assert max(deep) - min(deep) < 0.001
-    assert env.reset(seed=3)[1]["measures"] == {"deepest_travel": 0.0, "peak_seat_force": 0.0}
+    zero = {"deepest_travel": 0.0, "peak_seat_force": 0.0, "touchdowns": 0.0, "pressed_steps": 0.0}
+    assert env.reset(seed=3)[1]["measures"] == zero
 
     env = DecoSimEnv("lid_press", render=False)
     info = _rollout(env, make_expert(env), 5)

@@ -110,6 +110,18 @@ def touching(model: mujoco.MjModel, data: mujoco.MjData, bodies_a: set[int], bod
     return False
 
 
+def contact_force(model: mujoco.MjModel, data: mujoco.MjData, bodies_a: set[int], bodies_b: set[int]) -> float:
+    """Total normal force (N) of the active contacts that join a geom of `bodies_a` and one of `bodies_b`."""
+    total, wrench = 0.0, np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        b1, b2 = model.geom_bodyid[c.geom[0]], model.geom_bodyid[c.geom[1]]
+        if (b1 in bodies_a and b2 in bodies_b) or (b1 in bodies_b and b2 in bodies_a):
+            mujoco.mj_contactForce(model, data, i, wrench)
+            total += float(wrench[0])
+    return total
+
+
 def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
     """The body `root` and all its descendants."""
     out = {root}

@@ -28,6 +28,7 @@ from deco.sim.tasks.base import (
     Task,
     TaskStatus,
     body_id,
+    contact_force,
     joint_id,
     place_clear,
     subtree_bodies,
@@ -48,6 +49,10 @@ BREAK_STEPS = 2
 SEAT_TOLERANCE = 0.001  # the plug counts as seated within this distance of its seat
 PUSHED = 0.003  # the plug counts as pushed in past this travel
 RELEASE_CLEARANCE = 0.03
+# A touch-down: the hand presses the plug with more than this after a control step that ended with no
+# contact between them at all (a resting palm's contact flickers at a few mN; the expert's pads read 0.9 N
+# while the plug slides).
+TOUCH_FORCE = 0.2
 
 
 class PlugInsert(Task):
@@ -109,6 +114,9 @@ class PlugInsert(Task):
         self.peak_force = 0.0
         self.deepest = 0.0
         self._over = 0
+        self.touchdowns = 0
+        self.pressed_steps = 0
+        self._pressing = False
 
     def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
         x, y = model.body_pos[self.socket][:2]
@@ -129,12 +137,27 @@ class PlugInsert(Task):
 
     def measures(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
         # A policy that feels the seat pushes as deep as the seat lies; one that cannot pushes as deep
-        # wherever it lies.
-        return {"deepest_travel": self.deepest, "peak_seat_force": self.peak_force}
+        # wherever it lies. How often the hand came down on the plug and how long it stayed there say
+        # whether its pads had a steady contact to read: the expert's push is one touch-down.
+        return {
+            "deepest_travel": self.deepest,
+            "peak_seat_force": self.peak_force,
+            "touchdowns": float(self.touchdowns),
+            "pressed_steps": float(self.pressed_steps),
+        }
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         if self.broken:
             return
+        # At the end of the control step, when the pads are read: a hand that strikes the cap and bounces
+        # off within one step is not counted.
+        force = contact_force(model, data, {self.plug}, self.hand)
+        if force > TOUCH_FORCE:
+            self.touchdowns += not self._pressing
+            self.pressed_steps += 1
+            self._pressing = True
+        elif force == 0.0:
+            self._pressing = False
         self.deepest = max(self.deepest, self.travel(data))
         force = self.seat_force(data)
         self.peak_force = max(self.peak_force, force)
