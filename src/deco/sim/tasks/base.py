@@ -110,7 +110,9 @@ def touching(model: mujoco.MjModel, data: mujoco.MjData, bodies_a: set[int], bod
     return False
 
 
-def contact_force(model: mujoco.MjModel, data: mujoco.MjData, bodies_a: set[int], bodies_b: set[int]) -> float:
+def contact_force(
+    model: mujoco.MjModel, data: mujoco.MjData, bodies_a: set[int], bodies_b: set[int]
+) -> float:
     """Total normal force (N) of the active contacts that join a geom of `bodies_a` and one of `bodies_b`."""
     total, wrench = 0.0, np.zeros(6)
     for i in range(data.ncon):
