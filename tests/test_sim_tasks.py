@@ -416,3 +416,27 @@ def test_arrival_budget_stops_a_slow_push_on_the_seat_and_not_a_fast_one(tmp_pat
     assert table["columns"][2:] == ["0.4 mm/step", "12 mm/step"]
     assert table["rows"][0][:3] == ["pads", "1", "2/2"] and table["rows"][-1][0] == "palm at first touch"
     assert "--episodes 2 --speeds 0.4 12 --every 1 8" in table["command"]
+
+
+def test_pad_levels_the_sliding_plug_reads_harder_the_faster_it_is_pushed(tmp_path):
+    """benchmarks/pad_levels.py: the touch expert pushing four times as fast reads more than twice the
+    sliding force (the bore's friction resists with the speed), and seats the plug either way (its rule is
+    relative to the sliding force it has read)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "benchmarks" / "pad_levels.py"
+    out = tmp_path / "levels.json"
+    run = subprocess.run(
+        [sys.executable, str(script), "--speeds", "0.4", "1.6", "--episodes", "1", "--json", str(out)],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    slow, fast = json.loads(out.read_text())["results"]
+    assert slow["successes"] == fast["successes"] == 1, run.stdout
+    assert slow["sliding_steps"] > 0 and fast["sliding_steps"] > 0
+    assert fast["sliding_pads_n"][1] > 2 * slow["sliding_pads_n"][1]
+    # at the demonstrations' speed one frame tells sliding from seated
+    assert slow["sliding_pads_n"][2] < slow["seated_pads_n"][1]
+    assert "1.6 mm/step" in run.stdout

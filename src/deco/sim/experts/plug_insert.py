@@ -30,6 +30,9 @@ THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad 
 
 
 class PlugInsertExpert(ScriptedExpert):
+    push_step: float = (
+        PUSH_STEP  # m per control step of the push by touch (benchmarks/pad_levels.py varies it)
+    )
     blind_grid: ClassVar[dict[str, tuple[float, ...]]] = {
         # below the approach point, which is APPROACH_CLEARANCE above the first touch: 4 mm .. 38 mm in 2 mm
         # steps (the seats lie 4 .. 26 mm below the first touch)
@@ -62,13 +65,13 @@ class PlugInsertExpert(ScriptedExpert):
         sliding: list[float] = []
         start = pos[2]
         while start - pos[2] < MAX_PUSH:
-            pos[2] -= PUSH_STEP
+            pos[2] -= self.push_step
             yield from self.move(1, right=(pos, PALM_DOWN))
             force = hand_force(self.obs, "right")
             if force <= 0.0:
                 continue  # not yet on the cap
             if len(sliding) >= 3 and force > float(np.median(sliding[-8:])) + SEAT_RISE:
-                pos[2] += 2 * PUSH_STEP  # on the seat: ease off
+                pos[2] += 2 * self.push_step  # on the seat: ease off
                 yield from self.move(2, right=(pos, PALM_DOWN))
                 return
             sliding.append(force)
