@@ -1,7 +1,9 @@
 """The `plug_insert` expert: push the plug down in small steps, stop when the pads feel it seat.
 
-With touch, the force while the plug slides is its friction; when the force rises clearly above that,
-the plug is pressing its sprung seat: the expert backs off a little, turns its thumb and lets go. Blind, the push is
+With touch, the force while the plug slides is the bore's resistance (which grows with the push's speed:
+about 0.9 N at the expert's 0.4 mm per step, `benchmarks/pad_levels.py`); when the force rises clearly
+above what it has read sliding, the plug is pressing its sprung seat: the expert backs off a little, turns
+its thumb and lets go. Blind, the push is
 a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
 
 The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few

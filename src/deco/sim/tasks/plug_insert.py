@@ -9,6 +9,12 @@ pads feel the force rise steadily above the sliding friction; that is the moment
 it until the seat takes more than BREAK_FORCE for a couple of control steps, the plug's pins break and the
 episode fails ("broken"); stopped short, the plug is not seated.
 
+The bore's friction is MuJoCo's `frictionloss`, a soft constraint: below the limit drawn per episode its
+resistance grows with the sliding speed. At the expert's 0.4 mm per control step the pads read about
+0.9 N while the plug slides, whatever the friction drawn, and 1.3-2.8 N on the seat; pushed at 1.6 mm per
+step they read 2.4-3.3 N while it slides (`benchmarks/pad_levels.py`). So one frame tells sliding from
+seated only at a known speed, and the expert's rule compares with what it has read sliding.
+
 The spring makes the seat forgiving in time, not in depth: at the expert's push speed the force takes
 about ten control steps from the seat to the break, so a policy that reacts to touch within a few
 steps (one action chunk's executed part) can stop in time; a push of fixed depth fits only the episodes
