@@ -18,12 +18,17 @@ import numpy as np
 HERE = Path(__file__).parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+from deco.eval.report import paired_outcomes, wilson_interval  # noqa: E402
 from touch_tracking import bootstrap_slope, slope  # noqa: E402
 
-from deco.eval.report import paired_outcomes, wilson_interval  # noqa: E402
-
 DEEP = 0.0186  # m: the deepest third of the seat range (18.6-25.8 mm on these seeds), as the tracking table
-LEVELS = ["expert.json", "DECO.json", "DECO.p.json"]  # benchmarks/pad_levels.py --json, in the table's order
+# benchmarks/pad_levels.py --json outputs in levels/, in the table's order, with the label of a policy's row
+LEVELS = [
+    ("expert.json", None),
+    ("DECO.json", "DECO's own push, 40 demos"),
+    ("DECO.p.json", "DECO.p's own push, 40 demos"),
+    ("d120_DECO.p.json", "DECO.p's own push, 120 demos"),
+]
 
 
 def cell(folder: str, policy: str) -> str:
@@ -84,12 +89,14 @@ def q(values: list[float] | None, unit: str) -> str:
 
 def level_rows() -> list[dict]:
     rows = []
-    for name in LEVELS:
+    for name, label in LEVELS:
         run = json.loads((HERE / "levels" / name).read_text())
         for r in run["results"]:
             pusher = r["pusher"]
-            if run["checkpoint"]:
-                pusher = "DECO.p's own push" if run["adapter"] else "DECO's own push"
+            if label is not None:
+                if pusher.startswith("touch expert"):
+                    continue  # the expert's rows are expert.json's (the same seeds, the same figures)
+                pusher = label
             rows.append(
                 {
                     "pusher": pusher,
@@ -126,13 +133,41 @@ def main() -> None:
 COMMIT = "f0664d0"
 MACHINE = "2-core VM (AMD EPYC, Zen 3, AVX2); every evaluation with 1 torch thread, two at a time"
 LEVELS_COMMAND = (
-    "python benchmarks/pad_levels.py --json levels/expert.json; python benchmarks/pad_levels.py --speeds "
-    "--checkpoint runs/cw4/runs/DECO/checkpoints/step_0002000 [--adapter runs/cw4/runs/DECO.p/adapter] --json "
-    "levels/DECO[.p].json"
+    "python benchmarks/pad_levels.py --json levels/expert.json; python benchmarks/pad_levels.py [--speeds] "
+    "--checkpoint RUN/runs/DECO/checkpoints/step_0002000 [--adapter RUN/runs/DECO.p/adapter] --json "
+    "levels/NAME.json (RUN: the contact-oversampling run, or the 120-demonstration one); then python "
+    "results/pad-levels/table.py"
 )
-LEVELS_NOTE = "TODO"
-CONTACT_COMMAND = "TODO"
-CONTACT_NOTE = "TODO"
+LEVELS_NOTE = (
+    "plug_insert, seeds 100,000-100,011 (the first 12 evaluation seeds); over the control steps where the hand "
+    "presses the plug (more than 0.2 N), the right pads' summed reading while the plug slides (its seat spring "
+    "slack, after the first 2 mm of travel) and while it is on the seat, as 10th / 50th / 90th percentiles, "
+    "and the plug's travel per sliding step. The touch expert: its own script with the push changed to the "
+    "speed shown (its demonstrations push at 0.4 mm per step), physics only. The policies: the "
+    "contact-oversampling run's DECO and DECO.p (results/learning-contact4) and the 120-demonstration run's "
+    "DECO.p (results/learning-data120), cameras rendered at 96x128, 4 of 32 actions executed per chunk, "
+    "noise seed 0. Outputs in results/pad-levels/levels/."
+)
+CONTACT_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; the 4-action rows "
+    "the eval cells of deco bench learning --out runs/cw4t --tasks plug_insert --policies DECO DECO.p DECO.ds "
+    "--eval-episodes 100 --demos 40 --contact-weight 4, one --cells pattern per process (the "
+    "contact-oversampling run's record and train cells copied in, its demonstrations and checkpoints linked; "
+    "train:DECO.ds trained there); the ensemble rows python results/pad-levels/ensemble/eval_ensemble.py "
+    "CKPT ADAPTER|- OUT -0.29; then python results/pad-levels/table.py"
+)
+CONTACT_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000). DECO and DECO.p: the "
+    "contact-oversampling run (results/learning-contact4: 40 demonstrations, contact weight 4, 2000 steps "
+    "each), evaluated again with this commit's reports (every episode the same as before in outcome, steps "
+    "and failure). DECO.ds: trained in that recipe (2000 steps at batch 16, from scratch). 'touch hidden': the "
+    "same policy given every taxel as zero. 'temporal ensemble': a chunk every step, each action the weighted "
+    "mean of the plans that cover it, the c-th plan weighted exp(0.29 c) (the newest weigh most: about the "
+    "last 4). Touch-downs: the hand presses the plug with more than 0.2 N after a control step that ended "
+    "with no contact between them (read at the end of each control step); deep seats: 18.6-25.8 mm, 31 "
+    "episodes. Paired: the seeds only this row's policy succeeds on / only the other's, exact McNemar p. "
+    "Reports in results/pad-levels/ (cw4t/, ensemble/, experts/)."
+)
 
 if __name__ == "__main__":
     main()
