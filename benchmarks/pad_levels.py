@@ -15,6 +15,11 @@ travel) and while it is on the seat, as 10th/50th/90th percentiles in N, with th
 sliding step in mm, and per episode the median sliding reading beside the friction the reset drew. The
 expert runs physics only; the policy renders its cameras and executes `--n-action-steps` of each chunk
 (noise seed 0), as the learning benchmark's evaluation does. Seeds from 100,000 are that evaluation's.
+
+And per episode the moment the pusher starts to let go: the first step after the first press whose
+commanded thumb rotation passes RELEASE_THUMB (the expert's release starts with the thumb, 0.24 rad): the
+most the pads read in the 4 steps before it, whether the plug was seated then, and how far short of its
+seat it was. A pusher that lets go on what its pads read at its own speed lets go of sliding plugs.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from deco.bench.learning import code_version
+from deco.constants import RIGHT_HAND_SLICE
 from deco.sim.env import DecoSimEnv
 from deco.sim.experts import make_expert
 from deco.sim.experts.base import hand_force
@@ -34,6 +40,8 @@ from deco.sim.tasks.base import contact_force
 from deco.sim.tasks.plug_insert import TOUCH_FORCE
 
 SLIDING_FROM = 0.002  # m of travel before a step counts as sliding (the first touch's transient is over)
+RELEASE_THUMB = 0.1  # rad of commanded thumb rotation that starts a release (the push holds it at 0)
+THUMB = RIGHT_HAND_SLICE.start + 5  # the right thumb's rotation in the 28-D action
 
 
 def push_readings(
@@ -43,18 +51,26 @@ def push_readings(
     task = env.task
     obs, info = env.reset(seed=seed)
     reset()
-    sliding, seated, travel = [], [], []
-    previous = 0.0
+    sliding, seated, travel, recent = [], [], [], []
+    previous, pressed, release = 0.0, False, None
     while True:
-        obs, _, terminated, truncated, info = env.step(act(obs))
+        action = act(obs)
+        if pressed and release is None and action[THUMB] > RELEASE_THUMB:
+            release = {
+                "pads_before": max(recent[-4:], default=0.0),
+                "seated": bool(task.seated),
+                "short_mm": round(1000.0 * (task.seat_depth - task.travel(env.data)), 2),
+            }
+        obs, _, terminated, truncated, info = env.step(action)
         d = env.data
         now = task.travel(d)
+        recent.append(hand_force(obs, "right"))
         if contact_force(env.model, d, {task.plug}, task.hand) > TOUCH_FORCE:
-            pads = hand_force(obs, "right")
+            pressed = True
             if task.seat_force(d) > 0.0:
-                seated.append(pads)
+                seated.append(recent[-1])
             elif now > SLIDING_FROM:
-                sliding.append(pads)
+                sliding.append(recent[-1])
                 travel.append(1000.0 * (now - previous))
         previous = now
         if terminated or truncated:
@@ -66,6 +82,7 @@ def push_readings(
         "sliding": sliding,
         "seated": seated,
         "travel": travel,
+        "release": release,
     }
 
 
@@ -84,11 +101,14 @@ def summarize(name: str, episodes: list[dict]) -> dict:
         "sliding_travel_mm": percentiles(pool["travel"]),
         "seated_steps": len(pool["seated"]),
         "seated_pads_n": percentiles(pool["seated"]),
+        "releases": sum(e["release"] is not None for e in episodes),
+        "releases_unseated": sum(e["release"] is not None and not e["release"]["seated"] for e in episodes),
         "per_episode": [
             {
                 "seed": e["seed"],
                 "friction": round(e["friction"], 3),
                 "sliding_median_n": round(float(np.median(e["sliding"])), 3) if e["sliding"] else None,
+                "release": e["release"],
             }
             for e in episodes
         ],
@@ -102,7 +122,8 @@ def line(s: dict) -> str:
     return (
         f"{s['pusher']}: {s['successes']}/{s['episodes']} successes; sliding {s['sliding_steps']} steps, pads "
         f"{q(s['sliding_pads_n'], 'N')}, travel {q(s['sliding_travel_mm'], 'mm/step')}; on the seat "
-        f"{s['seated_steps']} steps, pads {q(s['seated_pads_n'], 'N')}"
+        f"{s['seated_steps']} steps, pads {q(s['seated_pads_n'], 'N')}; let go in {s['releases']} episodes, "
+        f"{s['releases_unseated']} of them before the plug was seated"
     )
 
 

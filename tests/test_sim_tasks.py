@@ -439,4 +439,9 @@ def test_pad_levels_the_sliding_plug_reads_harder_the_faster_it_is_pushed(tmp_pa
     assert fast["sliding_pads_n"][1] > 2 * slow["sliding_pads_n"][1]
     # at the demonstrations' speed one frame tells sliding from seated
     assert slow["sliding_pads_n"][2] < slow["seated_pads_n"][1]
+    # it lets go once the plug is home, at either speed
+    assert (
+        slow["releases"] == fast["releases"] == 1
+        and slow["releases_unseated"] == fast["releases_unseated"] == 0
+    )
     assert "1.6 mm/step" in run.stdout
