@@ -106,14 +106,17 @@ def level_rows() -> list[dict]:
                     "sliding: travel p10 / p50 / p90": q(r["sliding_travel_mm"], "mm/step"),
                     "on the seat: steps": r["seated_steps"],
                     "on the seat: pads p10 / p50 / p90": q(r["seated_pads_n"], "N"),
+                    "let go (of them, unseated)": f"{r['releases']} ({r['releases_unseated']})"
+                    if "releases" in r
+                    else "",
                 }
             )
     return rows
 
 
-def write(name: str, rows: list[dict], command: str, note: str, n_left: int) -> None:
+def write(name: str, rows: list[dict], commit: str, command: str, note: str, n_left: int) -> None:
     table = {
-        "commit": COMMIT,
+        "commit": commit,
         "date": "2026-12-24",
         "machine": MACHINE,
         "command": command,
@@ -126,11 +129,12 @@ def write(name: str, rows: list[dict], command: str, note: str, n_left: int) -> 
 
 
 def main() -> None:
-    write("padlevels", level_rows(), LEVELS_COMMAND, LEVELS_NOTE, 1)
-    write("contact", [contact_row(*r) for r in REPORTS], CONTACT_COMMAND, CONTACT_NOTE, 2)
+    write("padlevels", level_rows(), LEVELS_COMMIT, LEVELS_COMMAND, LEVELS_NOTE, 1)
+    write("contact", [contact_row(*r) for r in REPORTS], CONTACT_COMMIT, CONTACT_COMMAND, CONTACT_NOTE, 2)
 
 
-COMMIT = "f0664d0"
+CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE
+LEVELS_COMMIT = "6f01a3868e93"
 MACHINE = "2-core VM (AMD EPYC, Zen 3, AVX2); every evaluation with 1 torch thread, two at a time"
 LEVELS_COMMAND = (
     "python benchmarks/pad_levels.py --json levels/expert.json; python benchmarks/pad_levels.py [--speeds] "
@@ -142,19 +146,22 @@ LEVELS_NOTE = (
     "plug_insert, seeds 100,000-100,011 (the first 12 evaluation seeds); over the control steps where the hand "
     "presses the plug (more than 0.2 N), the right pads' summed reading while the plug slides (its seat spring "
     "slack, after the first 2 mm of travel) and while it is on the seat, as 10th / 50th / 90th percentiles, "
-    "and the plug's travel per sliding step. The touch expert: its own script with the push changed to the "
+    "and the plug's travel per sliding step; in how many episodes the pusher began to let go (its commanded thumb "
+    "rotation past 0.1 rad after the first press) and in how many of them the plug was not yet seated (not "
+    "recorded for the 120-demonstration row, run before the script counted it). The touch expert: its own script with the push changed to the "
     "speed shown (its demonstrations push at 0.4 mm per step), physics only. The policies: the "
     "contact-oversampling run's DECO and DECO.p (results/learning-contact4) and the 120-demonstration run's "
     "DECO.p (results/learning-data120), cameras rendered at 96x128, 4 of 32 actions executed per chunk, "
-    "noise seed 0. Outputs in results/pad-levels/levels/."
+    "noise seed 0. Outputs in results/pad-levels/levels/ (the 120-demonstration row at aec6f5b)."
 )
 CONTACT_COMMAND = (
     "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; the 4-action rows "
     "the eval cells of deco bench learning --out runs/cw4t --tasks plug_insert --policies DECO DECO.p DECO.ds "
     "--eval-episodes 100 --demos 40 --contact-weight 4, one --cells pattern per process (the "
     "contact-oversampling run's record and train cells copied in, its demonstrations and checkpoints linked; "
-    "train:DECO.ds trained there); the ensemble rows python results/pad-levels/ensemble/eval_ensemble.py "
-    "CKPT ADAPTER|- OUT -0.29; then python results/pad-levels/table.py"
+    "train:DECO.ds trained there); the ensemble rows and DECO.ds with touch hidden python "
+    "results/pad-levels/eval_cell.py CKPT ADAPTER|- OUT [--ensemble -0.29] [--hide-touch]; then python "
+    "results/pad-levels/table.py"
 )
 CONTACT_NOTE = (
     "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000). DECO and DECO.p: the "
@@ -166,7 +173,10 @@ CONTACT_NOTE = (
     "last 4). Touch-downs: the hand presses the plug with more than 0.2 N after a control step that ended "
     "with no contact between them (read at the end of each control step); deep seats: 18.6-25.8 mm, 31 "
     "episodes. Paired: the seeds only this row's policy succeeds on / only the other's, exact McNemar p. "
-    "Reports in results/pad-levels/ (cw4t/, ensemble/, experts/)."
+    "Reports in results/pad-levels/ (cw4t/, ensemble/, experts/): the 4-action DECO and DECO.p rows, the "
+    "ensemble rows and DECO.ds's training at 9caf6be (which adds the touch-downs), the experts at aec6f5b and "
+    "DECO.ds's evaluations at 6f01a38 (these add benchmarks/pad_levels.py, docstrings and README text, not "
+    "what an evaluation computes)."
 )
 
 if __name__ == "__main__":
