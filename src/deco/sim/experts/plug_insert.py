@@ -32,9 +32,8 @@ THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad 
 
 
 class PlugInsertExpert(ScriptedExpert):
-    push_step: float = (
-        PUSH_STEP  # m per control step of the push by touch (benchmarks/pad_levels.py varies it)
-    )
+    # m per control step of the push by touch (benchmarks/pad_levels.py varies it)
+    push_step: float = PUSH_STEP
     blind_grid: ClassVar[dict[str, tuple[float, ...]]] = {
         # below the approach point, which is APPROACH_CLEARANCE above the first touch: 4 mm .. 38 mm in 2 mm
         # steps (the seats lie 4 .. 26 mm below the first touch)
