@@ -147,12 +147,13 @@ LEVELS_NOTE = (
     "presses the plug (more than 0.2 N), the right pads' summed reading while the plug slides (its seat spring "
     "slack, after the first 2 mm of travel) and while it is on the seat, as 10th / 50th / 90th percentiles, "
     "and the plug's travel per sliding step; in how many episodes the pusher began to let go (its commanded thumb "
-    "rotation past 0.1 rad after the first press) and in how many of them the plug was not yet seated (not "
-    "recorded for the 120-demonstration row, run before the script counted it). The touch expert: its own script with the push changed to the "
+    "rotation past 0.1 rad after the first press) and in how many of them the plug was not yet seated. "
+    "The touch expert: its own script with the push changed to the "
     "speed shown (its demonstrations push at 0.4 mm per step), physics only. The policies: the "
     "contact-oversampling run's DECO and DECO.p (results/learning-contact4) and the 120-demonstration run's "
     "DECO.p (results/learning-data120), cameras rendered at 96x128, 4 of 32 actions executed per chunk, "
-    "noise seed 0. Outputs in results/pad-levels/levels/ (the 120-demonstration row at aec6f5b)."
+    "noise seed 0. Outputs in results/pad-levels/levels/ (the 120-demonstration row at bd7ad68, which only "
+    "moves a comment)."
 )
 CONTACT_COMMAND = (
     "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; the 4-action rows "
