@@ -45,6 +45,7 @@ REPORTS = [
     ("DECO.p, touch hidden", "4 actions per chunk", cell("cw4t/evals", "DECO.p-touch-hidden"), cell("cw4t/evals", "DECO.p")),
     ("DECO.ds", "4 actions per chunk", cell("cw4t/evals", "DECO.ds"), cell("cw4t/evals", "DECO")),
     ("DECO.ds, touch hidden", "4 actions per chunk", cell("cw4t/evals", "DECO.ds-touch-hidden"), cell("cw4t/evals", "DECO.ds")),
+    ("DECO.p, taxels x 0.45", "4 actions per chunk", "scaled/DECO.p/eval_info.json", cell("cw4t/evals", "DECO.p")),
     ("DECO", "temporal ensemble", "ensemble/DECO/eval_info.json", cell("cw4t/evals", "DECO")),
     ("DECO.p", "temporal ensemble", "ensemble/DECO.p/eval_info.json", "ensemble/DECO/eval_info.json"),
 ]  # fmt: skip
@@ -161,7 +162,8 @@ CONTACT_COMMAND = (
     "--eval-episodes 100 --demos 40 --contact-weight 4, one --cells pattern per process (the "
     "contact-oversampling run's record and train cells copied in, its demonstrations and checkpoints linked; "
     "train:DECO.ds trained there); the ensemble rows and DECO.ds with touch hidden python "
-    "results/pad-levels/eval_cell.py CKPT ADAPTER|- OUT [--ensemble -0.29] [--hide-touch]; then python "
+    "results/pad-levels/eval_cell.py CKPT ADAPTER|- OUT [--ensemble -0.29] [--hide-touch] [--touch-scale "
+    "0.45]; then python "
     "results/pad-levels/table.py"
 )
 CONTACT_NOTE = (
@@ -169,7 +171,9 @@ CONTACT_NOTE = (
     "contact-oversampling run (results/learning-contact4: 40 demonstrations, contact weight 4, 2000 steps "
     "each), evaluated again with this commit's reports (every episode the same as before in outcome, steps "
     "and failure). DECO.ds: trained in that recipe (2000 steps at batch 16, from scratch). 'touch hidden': the "
-    "same policy given every taxel as zero. 'temporal ensemble': a chunk every step, each action the weighted "
+    "same policy given every taxel as zero; 'taxels x 0.45': every taxel the simulator reads scaled by 0.45 "
+    "(a diagnostic, results/pad-levels/eval_cell.py --touch-scale 0.45, at 4d83ba2; its report's first-touch "
+    "forces are the scaled ones). 'temporal ensemble': a chunk every step, each action the weighted "
     "mean of the plans that cover it, the c-th plan weighted exp(0.29 c) (the newest weigh most: about the "
     "last 4). Touch-downs: the hand presses the plug with more than 0.2 N after a control step that ended "
     "with no contact between them (read at the end of each control step); deep seats: 18.6-25.8 mm, 31 "
