@@ -115,10 +115,13 @@ def summarize(name: str, episodes: list[dict]) -> dict:
     }
 
 
-def line(s: dict) -> str:
-    def q(v: list[float] | None, unit: str) -> str:
-        return "-" if v is None else f"{v[0]:.2f} / {v[1]:.2f} / {v[2]:.2f} {unit}"
+def fmt_percentiles(v: list[float] | None, unit: str, missing: str = "-") -> str:
+    """`percentiles`' output as "p10 / p50 / p90 unit"."""
+    return missing if v is None else f"{v[0]:.2f} / {v[1]:.2f} / {v[2]:.2f} {unit}"
 
+
+def line(s: dict) -> str:
+    q = fmt_percentiles
     return (
         f"{s['pusher']}: {s['successes']}/{s['episodes']} successes; sliding {s['sliding_steps']} steps, pads "
         f"{q(s['sliding_pads_n'], 'N')}, travel {q(s['sliding_travel_mm'], 'mm/step')}; on the seat "

@@ -10,7 +10,8 @@ adapter's own, 0.89 / 2.0 N) the adapter's sliding plug reads what the demonstra
 
 The same as `deco eval --checkpoint CKPT [--adapter ADAPTER] --task plug_insert --episodes 100 --seed 100000
 --image-size 96 128 --batch 8 --n-videos 0 [--temporal-ensemble-coeff COEFF | --n-action-steps 4]
-[--hide-touch]`. The ensemble rows ran an earlier copy of this driver with the same calls.
+[--hide-touch]`. The ensemble rows and DECO.ds's touch-hidden row ran earlier copies of this driver
+with the same calls.
 """
 
 import argparse

@@ -19,6 +19,7 @@ HERE = Path(__file__).parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from deco.eval.report import paired_outcomes, wilson_interval  # noqa: E402
+from pad_levels import fmt_percentiles  # noqa: E402
 from touch_tracking import bootstrap_slope, slope  # noqa: E402
 
 DEEP = 0.0186  # m: the deepest third of the seat range (18.6-25.8 mm on these seeds), as the tracking table
@@ -85,7 +86,7 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
 
 
 def q(values: list[float] | None, unit: str) -> str:
-    return "" if values is None else f"{values[0]:.2f} / {values[1]:.2f} / {values[2]:.2f} {unit}"
+    return fmt_percentiles(values, unit, missing="")
 
 
 def level_rows() -> list[dict]:

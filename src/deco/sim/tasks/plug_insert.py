@@ -157,12 +157,12 @@ class PlugInsert(Task):
             return
         # At the end of the control step, when the pads are read: a hand that strikes the cap and bounces
         # off within one step is not counted.
-        force = contact_force(model, data, {self.plug}, self.hand)
-        if force > TOUCH_FORCE:
+        press = contact_force(model, data, {self.plug}, self.hand)
+        if press > TOUCH_FORCE:
             self.touchdowns += not self._pressing
             self.pressed_steps += 1
             self._pressing = True
-        elif force == 0.0:
+        elif press == 0.0:
             self._pressing = False
         self.deepest = max(self.deepest, self.travel(data))
         force = self.seat_force(data)
