@@ -2,15 +2,9 @@
 
 With touch, the force while the plug slides is the bore's resistance (which grows with the push's speed:
 about 0.9 N at the expert's 0.4 mm per step, `benchmarks/pad_levels.py`); when the force rises clearly
-above what it has read sliding, the plug is pressing its sprung seat: the expert eases off a little and
-holds the plug on its seat, still, for SEAT_HOLD control steps before it turns its thumb and lets go. Blind,
-the push is a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
-
-The hold is for policies that execute a few actions of each predicted chunk: from a frame while the plug
-slides, the demonstrations' next SEAT_HOLD actions never let go, however close the hidden seat is, so a
-policy's sampled chunk has no reason to let go there; at worst it stops and pushes on from the next frame.
-Without it the expert let go two steps after the seat, and a chunk sampled anywhere near the seat's likely
-depth could let go whether or not the pads had felt it.
+above what it has read sliding, the plug is pressing its sprung seat: the expert backs off a little, turns
+its thumb and lets go. Blind, the push is
+a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
 
 The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
 millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
@@ -34,9 +28,6 @@ MAX_PUSH = 0.05  # m below the approach point at most
 # push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
 FIRST_TOUCH = -0.002
 APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
-# control steps the expert holds the seated plug still before it lets go: more than the 4 actions a policy
-# executes per chunk in the learning benchmark
-SEAT_HOLD = 10
 THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad of the thumb's turn to open
 
 
@@ -64,7 +55,6 @@ class PlugInsertExpert(ScriptedExpert):
             goal[2] -= self.blind["push_depth"]
             steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
             yield from self.move(steps, right=(goal, PALM_DOWN))
-            yield from self.hold(SEAT_HOLD)
         # Letting go starts with the thumb: its rotation, which stays at 0 through the approach and the push,
         # carries the decision to let go into the joints, so that one frame of the release (the hand still
         # on the cap, or a few millimetres above it) tells it from the push and from the approach.
@@ -82,8 +72,7 @@ class PlugInsertExpert(ScriptedExpert):
             if force <= 0.0:
                 continue  # not yet on the cap
             if len(sliding) >= 3 and force > float(np.median(sliding[-8:])) + SEAT_RISE:
-                pos[2] += self.push_step  # on the seat: ease off a little and hold it there
+                pos[2] += 2 * self.push_step  # on the seat: ease off
                 yield from self.move(2, right=(pos, PALM_DOWN))
-                yield from self.hold(SEAT_HOLD)
                 return
             sliding.append(force)
