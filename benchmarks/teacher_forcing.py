@@ -7,7 +7,10 @@ from the observation the expert saw, and its first `n_action_steps` actions are 
 next ones: the mean joint error of the arms and of the fingers (rad), and each hand's position error (cm)
 through the robot's forward kinematics. A second chunk from other noise on the same observation gives the
 sampler's own spread. Seeds 0, 1, ... are the demonstrations' seeds (`deco bench learning` records them),
-so this measures the fit on training data, free of the closed loop's compounding.
+so this measures the fit on training data, free of the closed loop's compounding. The same figures are
+given again for the chunks sampled while either hand's pads read a force ("in contact"), with the vertical
+error of each hand's position (mm; signed: above the expert's target when positive), which says how finely a
+policy can press: `plug_insert`'s window from the seat to the break is 4 mm.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ def main() -> None:
     from deco.constants import JOINT_NAMES
     from deco.runtime import PolicyRuntime
     from deco.sim.experts import make_expert
+    from deco.sim.experts.base import hand_force
 
     rt = PolicyRuntime.from_checkpoint(
         args.checkpoint, adapter=args.adapter, n_action_steps=args.n_action_steps
@@ -64,14 +68,15 @@ def main() -> None:
         return np.asarray(out)
 
     noise = torch.Generator().manual_seed(0)
-    arm, finger, hand, spread = [], [], [], []
+    arm, finger, hand, spread, dz, touching = [], [], [], [], [], []
     for seed in args.seeds:
         obs, _ = env.reset(seed=seed)
         expert.reset()
-        seen, actions = [], []
+        seen, pressed, actions = [], [], []
         while True:
             action = np.asarray(expert.select_action(obs), np.float32)
             seen.append({k: v for k, v in obs.items() if k in rt.features})
+            pressed.append(any(hand_force(obs, side) > 0.0 for side in ("left", "right")))
             actions.append(action)
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
@@ -88,20 +93,36 @@ def main() -> None:
             at = hand_positions(pred)
             hand.append(np.linalg.norm(at - hand_positions(want), axis=-1).mean(0))
             spread.append(np.linalg.norm(at - hand_positions(two[1][:n]), axis=-1).mean(0))
-    hand_cm, spread_cm = 100 * np.asarray(hand), 100 * np.asarray(spread)
+            dz.append((at - hand_positions(want))[..., 2].mean(0))
+            touching.append(pressed[t])
+    hand_cm, spread_cm, dz_mm = 100 * np.asarray(hand), 100 * np.asarray(spread), 1000 * np.asarray(dz)
+    arm, finger, touching = np.asarray(arm), np.asarray(finger), np.asarray(touching)
     lr = lambda x: [round(float(v), 2) for v in x]  # noqa: E731
+
+    def figures(rows: np.ndarray) -> dict:
+        if not rows.any():
+            return {"chunks": 0}
+        return {
+            "chunks": int(rows.sum()),
+            "arm_joint_error_rad": round(float(arm[rows].mean()), 4),
+            "finger_joint_error_rad": round(float(finger[rows].mean()), 4),
+            "hand_error_cm_mean_left_right": lr(hand_cm[rows].mean(0)),
+            "hand_error_cm_p90_left_right": lr(np.percentile(hand_cm[rows], 90, axis=0)),
+            "two_noises_hand_difference_cm_left_right": lr(spread_cm[rows].mean(0)),
+            "hand_height_error_mm_mean_left_right": lr(dz_mm[rows].mean(0)),
+            "hand_height_error_mm_abs_mean_left_right": lr(np.abs(dz_mm[rows]).mean(0)),
+        }
+
+    every = figures(np.ones(len(arm), bool))
     print(
         json.dumps(
             {
                 "checkpoint": args.checkpoint,
+                "adapter": args.adapter,
                 "task": args.task,
                 "seeds": args.seeds,
-                "chunks": len(arm),
-                "arm_joint_error_rad": round(float(np.mean(arm)), 4),
-                "finger_joint_error_rad": round(float(np.mean(finger)), 4),
-                "hand_error_cm_mean_left_right": lr(hand_cm.mean(0)),
-                "hand_error_cm_p90_left_right": lr(np.percentile(hand_cm, 90, axis=0)),
-                "two_noises_hand_difference_cm_left_right": lr(spread_cm.mean(0)),
+                **every,
+                "in_contact": figures(touching),
             }
         )
     )

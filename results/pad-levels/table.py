@@ -1,10 +1,13 @@
-"""The README's `padlevels` and `contact` tables: what the pads read while the plug slides at the speed each
-pusher pushes, and per evaluation how often the hand came down on the plug and how deep it pushed.
+"""The README's `padlevels`, `contact` and `hold` tables: what the pads read while the plug slides at the speed
+each pusher pushes, and per evaluation how often the hand came down on the plug and how deep it pushed; `hold`
+is the same for the run whose expert held the seated plug still before letting go (tried at 5ee3170,
+reverted).
 
     python results/pad-levels/table.py      # reads the reports named below, writes padlevels.readme.json
                                             # and contact.readme.json here
     python benchmarks/readme_tables.py padlevels results/pad-levels/padlevels.readme.json
     python benchmarks/readme_tables.py contact results/pad-levels/contact.readme.json
+    python benchmarks/readme_tables.py hold results/pad-levels/hold.readme.json
 """
 
 from __future__ import annotations
@@ -50,6 +53,13 @@ REPORTS = [
     ("DECO", "temporal ensemble", "ensemble/DECO/eval_info.json", cell("cw4t/evals", "DECO")),
     ("DECO.p", "temporal ensemble", "ensemble/DECO.p/eval_info.json", "ensemble/DECO/eval_info.json"),
 ]  # fmt: skip
+HOLD_REPORTS = [
+    ("touch expert, holding", "scripted", "hold/experts/expert/eval_info.json", None),
+    ("blind expert, holding", "scripted", "hold/experts/blind/eval_info.json", None),
+    ("DECO", "4 actions per chunk", cell("hold/evals", "DECO"), None),
+    ("DECO.p", "4 actions per chunk", cell("hold/evals", "DECO.p"), cell("hold/evals", "DECO")),
+    ("DECO.p, touch hidden", "4 actions per chunk", cell("hold/evals", "DECO.p-touch-hidden"), cell("hold/evals", "DECO.p")),
+]  # fmt: skip
 
 
 def episodes(path: str) -> list[dict]:
@@ -80,7 +90,7 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
     if paired_with:
         other = {e["seed"]: e["success"] for e in episodes(paired_with)}
         p = paired_outcomes({e["seed"]: e["success"] for e in eps}, other)
-        base = next(r[0] + ", " + r[1] for r in REPORTS if r[2] == paired_with)
+        base = next(r[0] + ", " + r[1] for r in REPORTS + HOLD_REPORTS if r[2] == paired_with)
         row["paired"] = f"against {base}: {p['only_a']} / {p['only_b']}, p = {p['p_mcnemar']:.2g}"
     return row
 
@@ -133,6 +143,7 @@ def write(name: str, rows: list[dict], commit: str, command: str, note: str, n_l
 def main() -> None:
     write("padlevels", level_rows(), LEVELS_COMMIT, LEVELS_COMMAND, LEVELS_NOTE, 1)
     write("contact", [contact_row(*r) for r in REPORTS], CONTACT_COMMIT, CONTACT_COMMAND, CONTACT_NOTE, 2)
+    write("hold", [contact_row(*r) for r in HOLD_REPORTS], HOLD_COMMIT, HOLD_COMMAND, HOLD_NOTE, 2)
 
 
 CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE
@@ -183,6 +194,21 @@ CONTACT_NOTE = (
     "ensemble rows and DECO.ds's training at 9caf6be (which adds the touch-downs), the experts at aec6f5b and "
     "DECO.ds's evaluations at 6f01a38 (these add benchmarks/pad_levels.py, docstrings and README text, not "
     "what an evaluation computes)."
+)
+HOLD_COMMIT = "5ee3170"  # the expert that holds; reverted by the next commit
+HOLD_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
+    "--out runs/dwell --tasks plug_insert --policies DECO DECO.p --contact-weight 4 --eval-episodes 100, one "
+    "--cells pattern per process (train:DECO, which records the demonstrations first, then two lanes); then "
+    "python results/pad-levels/table.py"
+)
+HOLD_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000). Every row with the expert of "
+    "5ee3170, which on feeling the seat eases off 0.4 mm and holds the seated plug still for 10 control steps "
+    "before it turns its thumb and lets go (the blind expert, its fixed push, the same hold); the policies "
+    "trained on its demonstrations in the contact-oversampling recipe (40 demonstrations, contact weight 4, "
+    "2000 steps each at batch 16; 4,886 frames; DECO 1750 s with 2 torch threads, DECO.p 16 min with 1). "
+    "Columns as in the contact table. Reports in results/pad-levels/hold/."
 )
 
 if __name__ == "__main__":
