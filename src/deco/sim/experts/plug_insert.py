@@ -2,9 +2,9 @@
 
 With touch, the force while the plug slides is the bore's resistance (which grows with the push's speed:
 about 0.9 N at the expert's 0.4 mm per step, `benchmarks/pad_levels.py`); when the force rises clearly
-above what it has read sliding, the plug is pressing its sprung seat: the expert eases off a little and,
-holding the seated plug still, turns its thumb over THUMB_STEPS control steps before it lets go. Blind, the
-push is a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
+above what it has read sliding, the plug is pressing its sprung seat: the expert backs off a little, turns
+its thumb and lets go. Blind, the push is
+a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
 
 The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
 millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
@@ -28,7 +28,6 @@ MAX_PUSH = 0.05  # m below the approach point at most
 # push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
 FIRST_TOUCH = -0.002
 APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
-THUMB_STEPS = 12  # control steps of the thumb's first turn, the palm still on the seated plug
 THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad of the thumb's turn to open
 
 
@@ -59,8 +58,7 @@ class PlugInsertExpert(ScriptedExpert):
         # Letting go starts with the thumb: its rotation, which stays at 0 through the approach and the push,
         # carries the decision to let go into the joints, so that one frame of the release (the hand still
         # on the cap, or a few millimetres above it) tells it from the push and from the approach.
-        # Slow, so that the state tells how far the hold has gone: every frame of it says how long until the lift.
-        yield from self.move(THUMB_STEPS, right_hand=THUMB_TURNING)
+        yield from self.move(3, right_hand=THUMB_TURNING)
         yield from self.move(15, right=(above, PALM_DOWN), right_hand=HAND_OPEN)
         yield from self.hold(60)
 
@@ -74,7 +72,7 @@ class PlugInsertExpert(ScriptedExpert):
             if force <= 0.0:
                 continue  # not yet on the cap
             if len(sliding) >= 3 and force > float(np.median(sliding[-8:])) + SEAT_RISE:
-                pos[2] += self.push_step  # on the seat: ease off
+                pos[2] += 2 * self.push_step  # on the seat: ease off
                 yield from self.move(2, right=(pos, PALM_DOWN))
                 return
             sliding.append(force)
