@@ -109,6 +109,27 @@ def test_contact_weight_is_part_of_the_recipe_and_older_folders_read_as_its_defa
         LearningBenchmark(tmp_path, recipe).check_folder()
 
 
+def test_action_noise_reaches_the_recording_and_is_part_of_the_recipe(tmp_path, monkeypatch):
+    import deco.sim.record
+
+    parse = build_parser().parse_args
+    assert make_recipe(parse(["bench", "learning", *TINY])).action_noise == 0.0
+    recipe = make_recipe(
+        parse(["bench", "learning", *TINY, "--action-noise", "0.002", "--n-action-steps", "2"])
+    )
+    with pytest.raises(ValueError, match="action_noise must be a non-negative"):
+        make_recipe(parse(["bench", "learning", *TINY, "--action-noise", "-0.1"]))
+    calls = []
+    monkeypatch.setattr(
+        deco.sim.record, "record_demos", lambda *a, **k: calls.append(k) or {"episodes": 1, "frames": 2}
+    )
+    LearningBenchmark(tmp_path, recipe).record(recipe.tasks[0])
+    assert (calls[0]["action_noise"], calls[0]["noise_hold"]) == (0.002, 2)  # held over a chunk's actions
+    LearningBenchmark(tmp_path, recipe).check_folder()
+    with pytest.raises(ValueError, match="another recipe"):  # a noiseless recipe may not reuse its demos
+        LearningBenchmark(tmp_path, replace(recipe, action_noise=0.0)).check_folder()
+
+
 def test_plugin_steps_set_only_the_plug_in_policies():
     parse = build_parser().parse_args
     recipe = make_recipe(

@@ -79,3 +79,38 @@ def test_task_names_that_disagree_are_an_error(tmp_path):
     (tmp_path / "b" / "tasks.json").write_text("[1, 2]")
     with pytest.raises(DatasetError, match="unreadable task names"):
         Deco50Source(tmp_path)
+
+
+def test_noise_injection_perturbs_the_executed_arms_and_records_the_experts_actions():
+    from deco.sim.env import DecoSimEnv
+    from deco.sim.experts import make_expert
+    from deco.sim.record import ARM_JOINTS, run_expert_episode
+
+    env = DecoSimEnv("lid_press", image_size=SIZE, render=True)
+    executed = []
+    step = env.step
+    env.step = lambda a: (executed.append(np.array(a)), step(a))[1]
+    expert = make_expert(env)
+    clean = run_expert_episode(env, expert, seed=3)
+    assert np.array_equal(np.stack(executed), clean.arrays()["action"])  # no noise: what was recorded ran
+    executed.clear()
+    noisy = run_expert_episode(env, expert, seed=3, action_noise=0.004, noise_hold=4)
+    action = noisy.arrays()["action"]
+    noise = np.stack(executed) - action
+    others = np.setdiff1d(np.arange(28), ARM_JOINTS)
+    assert np.all(noise[:, others] == 0)  # hands and head as the expert commands them
+    assert 0.003 < noise[:, ARM_JOINTS].std() < 0.005
+    blocks = noise[: len(noise) // 4 * 4].reshape(-1, 4, 28)
+    assert np.allclose(blocks, blocks[:, :1], atol=1e-6) and not np.allclose(
+        blocks[0], blocks[1]
+    )  # a draw per 4 steps
+    # the robot went elsewhere, and the frames hold what the expert commanded from there
+    assert np.abs(noisy.arrays()["state"][40] - clean.arrays()["state"][40])[ARM_JOINTS].max() > 1e-3
+    executed.clear()
+    again = run_expert_episode(env, expert, seed=3, action_noise=0.004, noise_hold=4)
+    assert np.array_equal(again.arrays()["action"], action)  # seeded by the episode
+    with pytest.raises(ValueError, match="action_noise"):
+        run_expert_episode(env, expert, seed=3, action_noise=-1.0)
+    with pytest.raises(ValueError, match="noise_hold"):
+        record_demos("lid_press", 1, "unused", action_noise=0.1, noise_hold=0)
+    env.close()

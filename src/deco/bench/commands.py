@@ -131,6 +131,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "other frames (default 1: each frame once per epoch); a folder holds one recipe",
     )
     p.add_argument(
+        "--action-noise",
+        type=float,
+        default=None,
+        metavar="SIGMA",
+        help="record the demonstrations with Gaussian noise of SIGMA rad on the executed arm joints, each "
+        "draw held for --n-action-steps control steps, the frames keeping the expert's own actions (noise "
+        "injection, as DART; default 0); a folder holds one recipe",
+    )
+    p.add_argument(
         "--eval-batch",
         type=int,
         default=None,
@@ -164,7 +173,7 @@ def make_recipe(args: argparse.Namespace):
     changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
-    for key in ("demos", "eval_episodes", "n_action_steps", "contact_weight"):
+    for key in ("demos", "eval_episodes", "n_action_steps", "contact_weight", "action_noise"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.image_size:

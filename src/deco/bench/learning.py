@@ -78,6 +78,10 @@ class Recipe:
     # Every training draws the frames at or near a contact event this many times as often as the others
     # (TrainConfig.contact_weight; its change and margin at their defaults); 1 = each frame once per epoch.
     contact_weight: float = 1.0
+    # The demonstrations' executed arm joints perturbed by Gaussian noise of this standard deviation (rad),
+    # each draw held for n_action_steps control steps, the frames keeping the expert's own actions
+    # (deco.sim.record, noise injection as DART); 0 = the expert's own path.
+    action_noise: float = 0.0
 
     def __post_init__(self) -> None:
         from deco.config import get_preset
@@ -102,6 +106,10 @@ class Recipe:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
         if not (math.isfinite(self.contact_weight) and self.contact_weight > 0):
             raise ValueError(f"contact_weight must be positive, got {self.contact_weight}")
+        if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
+            raise ValueError(
+                f"action_noise must be a non-negative standard deviation, got {self.action_noise}"
+            )
         if self.demos < 1 or self.eval_episodes < 1:
             raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")
         chunks = {p.name: get_preset(p.preset).model.chunk_size for p in self.policies}
@@ -306,8 +314,16 @@ class LearningBenchmark:
         out = self.demos(task)
         if out.exists():
             shutil.rmtree(out)  # a half-written recording is redone whole
+        r = self.recipe
         summary = record_demos(
-            task, self.recipe.demos, out, seed=0, image_size=self.recipe.image_size, overwrite=True
+            task,
+            r.demos,
+            out,
+            seed=0,
+            image_size=r.image_size,
+            overwrite=True,
+            action_noise=r.action_noise,
+            noise_hold=r.n_action_steps,
         )
         return {"line": f"{summary['episodes']} demos, {summary['frames']} frames", **summary}
 

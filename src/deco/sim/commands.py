@@ -38,6 +38,21 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--image-size", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="execute the expert's actions with Gaussian noise of SIGMA rad on the arm joints, recording the "
+        "expert's own (noise injection, as DART); only successful episodes are kept",
+    )
+    p.add_argument(
+        "--noise-hold",
+        type=int,
+        default=1,
+        metavar="N",
+        help="control steps each noise draw is held (default 1)",
+    )
     p.set_defaults(func=_record)
 
 
@@ -91,6 +106,8 @@ def _record(args: argparse.Namespace) -> int:
         seed=args.seed,
         image_size=tuple(args.image_size),
         overwrite=args.overwrite,
+        action_noise=args.action_noise,
+        noise_hold=args.noise_hold,
     )
     print(json.dumps(summary, indent=2))
     return 0

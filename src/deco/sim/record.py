@@ -3,6 +3,13 @@
 Each frame pairs the observation the expert saw with the action it chose, as in DECO-50 (`left_obs` and
 `left_action` of a row belong to the same instant). Only successful episodes are kept; seeds run on from
 `seed` until `episodes` successes are collected (or the attempt budget is spent, which is an error).
+
+With `action_noise` the robot executes the expert's action with Gaussian noise on the arm joints while the
+frame keeps the expert's own action (noise injection, as DART: Laskey et al., 2017). The experts plan from
+their commanded poses, not from the measured ones, so the next actions steer back to the plan: the
+demonstrations then visit the states just off the expert's path, with the touch they bring (a palm that
+comes down too far presses harder), labelled with what the expert does there. `noise_hold` keeps each draw
+for that many control steps, as a policy that executes several actions of a chunk errs for all of them.
 """
 
 from __future__ import annotations
@@ -14,7 +21,17 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from deco.constants import CAMERAS, FPS, OBS_STATE, TACTILE_SENSORS, image_key, tactile_key
+from deco.constants import (
+    ACTION_DIM,
+    CAMERAS,
+    FPS,
+    LEFT_ARM_SLICE,
+    OBS_STATE,
+    RIGHT_ARM_SLICE,
+    TACTILE_SENSORS,
+    image_key,
+    tactile_key,
+)
 
 if TYPE_CHECKING:
     from deco.sim.env import DecoSimEnv
@@ -22,6 +39,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 Format = Literal["deco50", "lerobot"]
+ARM_JOINTS = np.r_[LEFT_ARM_SLICE, RIGHT_ARM_SLICE]  # the 14 arm joints of the 28-D action
 
 
 @dataclass
@@ -48,20 +66,36 @@ class Episode:
         }
 
 
-def run_expert_episode(env: DecoSimEnv, expert: ScriptedExpert, seed: int) -> Episode:
-    """Roll the expert out once from `env.reset(seed)`, keeping every observation and action."""
+def check_noise(action_noise: float, noise_hold: int) -> None:
+    if not (np.isfinite(action_noise) and action_noise >= 0):
+        raise ValueError(f"action_noise must be a non-negative standard deviation (rad), got {action_noise}")
+    if noise_hold < 1:
+        raise ValueError(f"noise_hold must be at least 1 control step, got {noise_hold}")
+
+
+def run_expert_episode(
+    env: DecoSimEnv, expert: ScriptedExpert, seed: int, *, action_noise: float = 0.0, noise_hold: int = 1
+) -> Episode:
+    """Roll the expert out once from `env.reset(seed)`, keeping every observation and the expert's action;
+    with `action_noise` the executed action is perturbed on the arm joints (the module docstring), from a
+    generator seeded by `seed`, so an episode is the same every time."""
+    check_noise(action_noise, noise_hold)
     obs, info = env.reset(seed=seed)
     expert.reset()
     ep = Episode(seed=seed)
+    rng = np.random.default_rng([seed, 0xDA27])  # apart from the task's own draws from `seed`
+    noise = np.zeros(ACTION_DIM, dtype=np.float32)
     while True:
         action = np.asarray(expert.select_action(obs), dtype=np.float32)
+        if action_noise > 0 and len(ep) % noise_hold == 0:
+            noise[ARM_JOINTS] = rng.normal(0.0, action_noise, len(ARM_JOINTS))
         for cam in CAMERAS:
             ep.images[cam].append(obs[image_key(cam)])
         ep.state.append(obs[OBS_STATE])
         ep.action.append(action)
         for s in TACTILE_SENSORS:
             ep.tactile[s].append(obs[tactile_key(s)])
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, _, terminated, truncated, info = env.step(action + noise)
         if terminated or truncated:
             break
     ep.success, ep.stage = bool(info["success"]), int(info["stage"])
@@ -78,11 +112,15 @@ def record_demos(
     image_size: tuple[int, int] = (240, 320),
     max_attempts: int | None = None,
     overwrite: bool = False,
+    action_noise: float = 0.0,
+    noise_hold: int = 1,
 ) -> dict:
     """Record `episodes` successful expert demonstrations of `task` into `out`; returns a summary dict.
 
     fmt "deco50": episode folders `out/episode_{k:06d}` (JPEG views, tactile .npy, data.pkl);
     fmt "lerobot": a LeRobot v3 dataset at `out` with the tactile features.
+    `action_noise` (rad) and `noise_hold` (control steps) perturb what the robot executes, not what is
+    recorded (the module docstring).
     """
     from deco.sim.env import DecoSimEnv
 
@@ -90,6 +128,7 @@ def record_demos(
         raise ValueError(f"unknown demo format {fmt!r}; choose 'deco50' or 'lerobot'")
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
+    check_noise(action_noise, noise_hold)
     out = Path(out)
     if fmt == "deco50" and out.exists() and any(out.glob("episode_*")) and not overwrite:
         raise FileExistsError(f"{out} already holds episodes (pass overwrite=True to replace them)")
@@ -117,7 +156,9 @@ def record_demos(
         for attempt in range(max_attempts):
             if kept == episodes:
                 break
-            ep = run_expert_episode(env, expert, seed + attempt)
+            ep = run_expert_episode(
+                env, expert, seed + attempt, action_noise=action_noise, noise_hold=noise_hold
+            )
             if not ep.success:
                 failed.append(ep.seed)
                 log.info("seed %d: expert failed at stage %d, not recorded", ep.seed, ep.stage)
@@ -160,4 +201,6 @@ def record_demos(
         "frames": int(sum(lengths)),
         "failed_seeds": failed,
         "mean_length": float(np.mean(lengths)),
+        "action_noise": action_noise,
+        "noise_hold": noise_hold,
     }
