@@ -1,13 +1,14 @@
-"""The README's `padlevels`, `contact` and `hold` tables: what the pads read while the plug slides at the speed
-each pusher pushes, and per evaluation how often the hand came down on the plug and how deep it pushed; `hold`
-is the same for the run whose expert held the seated plug still before letting go (tried at 5ee3170,
-reverted).
+"""The README's `padlevels`, `contact`, `hold` and `thumb` tables: what the pads read while the plug slides at
+the speed each pusher pushes, and per evaluation how often the hand came down on the plug and how deep it
+pushed; `hold` and `thumb` are the same for the runs whose expert held the seated plug still before letting
+go (tried at 5ee3170, reverted) and turned its thumb over 12 steps (tried at 742c6e5, reverted).
 
     python results/pad-levels/table.py      # reads the reports named below, writes padlevels.readme.json
                                             # and contact.readme.json here
     python benchmarks/readme_tables.py padlevels results/pad-levels/padlevels.readme.json
     python benchmarks/readme_tables.py contact results/pad-levels/contact.readme.json
     python benchmarks/readme_tables.py hold results/pad-levels/hold.readme.json
+    python benchmarks/readme_tables.py thumb results/pad-levels/thumb.readme.json
 """
 
 from __future__ import annotations
@@ -60,6 +61,38 @@ HOLD_REPORTS = [
     ("DECO.p", "4 actions per chunk", cell("hold/evals", "DECO.p"), cell("hold/evals", "DECO")),
     ("DECO.p, touch hidden", "4 actions per chunk", cell("hold/evals", "DECO.p-touch-hidden"), cell("hold/evals", "DECO.p")),
 ]  # fmt: skip
+THUMB_REPORTS = [
+    ("touch expert, slow thumb", "scripted", "thumb/experts/expert/eval_info.json", None),
+    ("blind expert, slow thumb", "scripted", "thumb/experts/blind/eval_info.json", None),
+    ("DECO", "4 actions per chunk", cell("thumb/evals", "DECO"), None),
+] + [
+    row
+    for name in ("DECO.p", "DECO.p@1", "DECO.p@2")
+    for row in (
+        (name, "4 actions per chunk", cell("thumb/evals", name), cell("thumb/evals", "DECO")),
+        (f"{name}, touch hidden", "4 actions per chunk", cell("thumb/evals", f"{name}-touch-hidden"), cell("thumb/evals", name)),
+    )
+]  # fmt: skip
+
+
+
+def replicate_rows(folder: str, suffix: str) -> list[tuple]:
+    """DECO, then DECO.p and its replicates each beside its touch-hidden evaluation, of one run's folder."""
+    rows = [(f"DECO{suffix}", "4 actions per chunk", cell(folder, "DECO"), None)]
+    for name in ("DECO.p", "DECO.p@1", "DECO.p@2"):
+        rows.append((f"{name}{suffix}", "4 actions per chunk", cell(folder, name), cell(folder, "DECO")))
+        rows.append(
+            (f"{name}{suffix}, touch hidden", "4 actions per chunk", cell(folder, f"{name}-touch-hidden"), cell(folder, name))
+        )
+    return rows
+
+
+NOISE_REPORTS = [
+    ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
+    ("blind expert", "scripted", "noise/experts/blind/eval_info.json", None),
+    *replicate_rows("noise/plain/evals", ", plain demos"),
+    *replicate_rows("noise/noisy/evals", ", noisy demos"),
+]  # fmt: skip
 
 
 def episodes(path: str) -> list[dict]:
@@ -90,7 +123,7 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
     if paired_with:
         other = {e["seed"]: e["success"] for e in episodes(paired_with)}
         p = paired_outcomes({e["seed"]: e["success"] for e in eps}, other)
-        base = next(r[0] + ", " + r[1] for r in REPORTS + HOLD_REPORTS if r[2] == paired_with)
+        base = next(r[0] + ", " + r[1] for r in REPORTS + HOLD_REPORTS + THUMB_REPORTS + NOISE_REPORTS if r[2] == paired_with)
         row["paired"] = f"against {base}: {p['only_a']} / {p['only_b']}, p = {p['p_mcnemar']:.2g}"
     return row
 
@@ -126,11 +159,13 @@ def level_rows() -> list[dict]:
     return rows
 
 
-def write(name: str, rows: list[dict], commit: str, command: str, note: str, n_left: int) -> None:
+def write(
+    name: str, rows: list[dict], commit: str, command: str, note: str, n_left: int, machine: str = ""
+) -> None:
     table = {
         "commit": commit,
         "date": "2026-12-24",
-        "machine": MACHINE,
+        "machine": machine or MACHINE,
         "command": command,
         "note": note,
         "columns": list(rows[0]),
@@ -144,11 +179,14 @@ def main() -> None:
     write("padlevels", level_rows(), LEVELS_COMMIT, LEVELS_COMMAND, LEVELS_NOTE, 1)
     write("contact", [contact_row(*r) for r in REPORTS], CONTACT_COMMIT, CONTACT_COMMAND, CONTACT_NOTE, 2)
     write("hold", [contact_row(*r) for r in HOLD_REPORTS], HOLD_COMMIT, HOLD_COMMAND, HOLD_NOTE, 2)
+    write("thumb", [contact_row(*r) for r in THUMB_REPORTS], THUMB_COMMIT, THUMB_COMMAND, THUMB_NOTE, 2, ZEN5)
+    write("noise", [contact_row(*r) for r in NOISE_REPORTS], NOISE_COMMIT, NOISE_COMMAND, NOISE_NOTE, 2, ZEN5)
 
 
 CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE
 LEVELS_COMMIT = "6f01a3868e93"
 MACHINE = "2-core VM (AMD EPYC, Zen 3, AVX2); every evaluation with 1 torch thread, two at a time"
+ZEN5 = "2-core VM (AMD EPYC, Zen 5, AVX-512); every evaluation with 1 torch thread, two at a time"
 LEVELS_COMMAND = (
     "python benchmarks/pad_levels.py --json levels/expert.json; python benchmarks/pad_levels.py [--speeds] "
     "--checkpoint RUN/runs/DECO/checkpoints/step_0002000 [--adapter RUN/runs/DECO.p/adapter] --json "
@@ -209,6 +247,40 @@ HOLD_NOTE = (
     "trained on its demonstrations in the contact-oversampling recipe (40 demonstrations, contact weight 4, "
     "2000 steps each at batch 16; 4,886 frames; DECO 1750 s with 2 torch threads, DECO.p 16 min with 1). "
     "Columns as in the contact table. Reports in results/pad-levels/hold/."
+)
+THUMB_COMMIT = "742c6e5"  # the expert whose thumb turns over 12 steps; reverted by c36bf0b
+THUMB_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
+    "--out runs/thumb --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 --contact-weight 4 "
+    "--eval-episodes 100, one --cells pattern per process (train:DECO, which records the demonstrations "
+    "first, then two lanes); then python results/pad-levels/table.py"
+)
+THUMB_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000). Every row with the expert of "
+    "742c6e5, which on feeling the seat eases off one push step and, holding the seated plug still, turns its "
+    "thumb over 12 control steps (from 3) before it lifts and lets go (the blind expert, its fixed push, the "
+    "same turn); the policies trained on its demonstrations in the contact-oversampling recipe (40 "
+    "demonstrations, contact weight 4, 2000 steps each at batch 16; 4,846 frames; DECO 626 s with 2 torch "
+    "threads, each DECO.p 8.4-8.6 min with 1, beside another job). DECO.p@1 and @2: the adapter trained "
+    "again on the same base with training seeds 1 and 2. Columns as in the contact table. Reports in "
+    "results/pad-levels/thumb/."
+)
+NOISE_COMMIT = "e1221c8"  # adds --action-noise; the expert of every row
+NOISE_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
+    "--out runs/RUN --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 --contact-weight 4 "
+    "--eval-episodes 100 [--action-noise 0.002], one --cells pattern per process (train:DECO, which records "
+    "the demonstrations first, then two lanes); then python results/pad-levels/table.py"
+)
+NOISE_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000), the expert of this commit "
+    "(the one of the contact table). Two runs of the contact-oversampling recipe (40 demonstrations, contact "
+    "weight 4, 2000 steps each at batch 16) that differ only in the demonstrations: 'plain', the expert's own "
+    "path (4,485 frames); 'noisy', recorded with --action-noise 0.002 (Gaussian noise of 0.002 rad on the "
+    "executed arm joints, about 1.1 mm of the palm's height, each draw held 4 control steps, the frames "
+    "keeping the expert's actions; 40 of the first 48 seeds kept, 4,498 frames). DECO.p@1 and @2: the "
+    "adapter trained again on the same base with training seeds 1 and 2. Columns as in the contact table. "
+    "Reports in results/pad-levels/noise/."
 )
 
 if __name__ == "__main__":
