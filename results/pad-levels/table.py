@@ -54,32 +54,12 @@ REPORTS = [
     ("DECO", "temporal ensemble", "ensemble/DECO/eval_info.json", cell("cw4t/evals", "DECO")),
     ("DECO.p", "temporal ensemble", "ensemble/DECO.p/eval_info.json", "ensemble/DECO/eval_info.json"),
 ]  # fmt: skip
-HOLD_REPORTS = [
-    ("touch expert, holding", "scripted", "hold/experts/expert/eval_info.json", None),
-    ("blind expert, holding", "scripted", "hold/experts/blind/eval_info.json", None),
-    ("DECO", "4 actions per chunk", cell("hold/evals", "DECO"), None),
-    ("DECO.p", "4 actions per chunk", cell("hold/evals", "DECO.p"), cell("hold/evals", "DECO")),
-    ("DECO.p, touch hidden", "4 actions per chunk", cell("hold/evals", "DECO.p-touch-hidden"), cell("hold/evals", "DECO.p")),
-]  # fmt: skip
-THUMB_REPORTS = [
-    ("touch expert, slow thumb", "scripted", "thumb/experts/expert/eval_info.json", None),
-    ("blind expert, slow thumb", "scripted", "thumb/experts/blind/eval_info.json", None),
-    ("DECO", "4 actions per chunk", cell("thumb/evals", "DECO"), None),
-] + [
-    row
-    for name in ("DECO.p", "DECO.p@1", "DECO.p@2")
-    for row in (
-        (name, "4 actions per chunk", cell("thumb/evals", name), cell("thumb/evals", "DECO")),
-        (f"{name}, touch hidden", "4 actions per chunk", cell("thumb/evals", f"{name}-touch-hidden"), cell("thumb/evals", name)),
-    )
-]  # fmt: skip
 
 
-
-def replicate_rows(folder: str, suffix: str) -> list[tuple]:
-    """DECO, then DECO.p and its replicates each beside its touch-hidden evaluation, of one run's folder."""
+def replicate_rows(folder: str, suffix: str = "", names: tuple[str, ...] = ("DECO.p", "DECO.p@1", "DECO.p@2")) -> list[tuple]:
+    """DECO, then each adapter in `names` beside its touch-hidden evaluation, of one run's folder."""
     rows = [(f"DECO{suffix}", "4 actions per chunk", cell(folder, "DECO"), None)]
-    for name in ("DECO.p", "DECO.p@1", "DECO.p@2"):
+    for name in names:
         rows.append((f"{name}{suffix}", "4 actions per chunk", cell(folder, name), cell(folder, "DECO")))
         rows.append(
             (f"{name}{suffix}, touch hidden", "4 actions per chunk", cell(folder, f"{name}-touch-hidden"), cell(folder, name))
@@ -87,6 +67,16 @@ def replicate_rows(folder: str, suffix: str) -> list[tuple]:
     return rows
 
 
+HOLD_REPORTS = [
+    ("touch expert, holding", "scripted", "hold/experts/expert/eval_info.json", None),
+    ("blind expert, holding", "scripted", "hold/experts/blind/eval_info.json", None),
+    *replicate_rows("hold/evals", names=("DECO.p",)),
+]  # fmt: skip
+THUMB_REPORTS = [
+    ("touch expert, slow thumb", "scripted", "thumb/experts/expert/eval_info.json", None),
+    ("blind expert, slow thumb", "scripted", "thumb/experts/blind/eval_info.json", None),
+    *replicate_rows("thumb/evals"),
+]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
     ("blind expert", "scripted", "noise/experts/blind/eval_info.json", None),

@@ -106,10 +106,6 @@ class Recipe:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
         if not (math.isfinite(self.contact_weight) and self.contact_weight > 0):
             raise ValueError(f"contact_weight must be positive, got {self.contact_weight}")
-        if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
-            raise ValueError(
-                f"action_noise must be a non-negative standard deviation, got {self.action_noise}"
-            )
         if self.demos < 1 or self.eval_episodes < 1:
             raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")
         chunks = {p.name: get_preset(p.preset).model.chunk_size for p in self.policies}
@@ -118,6 +114,9 @@ class Recipe:
                 f"n_action_steps must be between 1 and the shortest chunk a policy predicts; got "
                 f"{self.n_action_steps} with chunks {chunks}"
             )
+        from deco.sim.record import check_noise
+
+        check_noise(self.action_noise, noise_hold=self.n_action_steps)  # each draw held for a chunk's actions
         # the baselines' configs have no action_frame: they predict absolute targets
         relative = [
             p.name

@@ -67,6 +67,7 @@ class Episode:
 
 
 def check_noise(action_noise: float, noise_hold: int) -> None:
+    """Refuse a noise that is not a standard deviation, or a hold shorter than one control step."""
     if not (np.isfinite(action_noise) and action_noise >= 0):
         raise ValueError(f"action_noise must be a non-negative standard deviation (rad), got {action_noise}")
     if noise_hold < 1:
