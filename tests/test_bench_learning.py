@@ -295,3 +295,48 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
         bench.run(["eval:DECO.p:*"])
     # Another recipe into the same folder is refused.
     assert main(["bench", "learning", "--out", str(out), *TINY[:-3], "--image-size", "48", "64"]) == 2
+
+
+def test_takeovers_come_from_a_policy_trained_elsewhere_and_join_what_every_policy_trains_on(
+    tmp_path, monkeypatch
+):
+    import deco.sim.record
+
+    parse = build_parser().parse_args
+    plug = [*TINY[:2], "--tasks", "plug_insert", *TINY[4:]]
+    source = tmp_path / "first"
+    recipe = make_recipe(
+        parse(["bench", "learning", *plug, "--takeover-from", f"{source}:DECO.p", "--takeover-episodes", "3"])
+    )
+    assert (recipe.takeover_from, recipe.takeover_episodes) == (f"{source}:DECO.p", 3)
+    assert select_cells(recipe, ["train:DECO"]) == [
+        "record:plug_insert",
+        "takeover:plug_insert",
+        "train:DECO",
+    ]
+    with pytest.raises(ValueError, match=r"experts of \['lid_press'\] have no resume script"):
+        make_recipe(parse(["bench", "learning", *TINY, "--takeover-from", f"{source}:DECO.p"]))
+    with pytest.raises(ValueError, match="FOLDER:POLICY"):
+        make_recipe(parse(["bench", "learning", *plug, "--takeover-from", "DECO.p"]))
+    bench = LearningBenchmark(tmp_path / "second", recipe)
+    with pytest.raises(FileNotFoundError, match="no trained DECO.p there"):
+        bench.takeover("plug_insert")
+    cell = {"checkpoint": "ckpt/step", "base_checkpoint": "base/step", "adapter": "ada"}
+    (source / "cells").mkdir(parents=True)
+    (source / "cells" / "train__DECO.p.json").write_text(json.dumps(cell))
+    calls = []
+
+    def record(factory, task, episodes, out, **kw):
+        calls.append((factory, task, episodes, Path(out), kw))
+        return {"episodes": episodes, "frames": 30, "takeover_steps": [5, 7, 6]}
+
+    monkeypatch.setattr(deco.sim.record, "record_takeovers", record)
+    result = bench.takeover("plug_insert")
+    factory, task, episodes, out, kw = calls[0]
+    # the source's base and adapter, executing the recipe's actions per chunk, on seeds of their own
+    assert factory.args == ("base/step", "ada") and factory.keywords["n_action_steps"] == 4
+    assert (task, episodes, out) == ("plug_insert", 3, bench.demos() / "plug_insert-takeover")
+    assert kw["seed"] == 400_000 and "step 6 (median)" in result["line"]
+    bench.check_folder()
+    with pytest.raises(ValueError, match="another recipe"):  # other takeovers may not share the folder
+        LearningBenchmark(tmp_path / "second", replace(recipe, takeover_from=None)).check_folder()

@@ -114,3 +114,31 @@ def test_noise_injection_perturbs_the_executed_arms_and_records_the_experts_acti
     with pytest.raises(ValueError, match="noise_hold"):
         record_demos("lid_press", 1, "unused", action_noise=0.1, noise_hold=0)
     env.close()
+
+
+def test_the_expert_takes_over_from_a_policy_at_the_first_touch_and_only_its_frames_are_kept(tmp_path):
+    from deco.sim.env import DecoSimEnv
+    from deco.sim.experts import make_expert
+    from deco.sim.record import record_takeovers, run_expert_episode, run_takeover_episode, touched
+
+    env = DecoSimEnv("plug_insert", image_size=SIZE, render=True)
+    # The "policy": a touch-blind push far past every seat, which breaks the pins on its own.
+    deep = make_expert(env, blind={"push_depth": 0.038})
+    alone = run_expert_episode(env, deep, seed=5)
+    assert not alone.success
+    first = next(i for i, obs in enumerate(alone.tactile_obs()) if touched(obs))
+    ep = run_takeover_episode(env, deep, make_expert(env), seed=5)
+    assert ep.success and ep.takeover == first  # the same path up to the pads' first reading
+    assert len(ep) > 0 and touched(ep.tactile_obs()[0]) and len(alone) > len(ep)
+    # From there the expert's own push: what it commands first continues from the measured posture.
+    frames = ep.arrays()
+    assert np.abs(frames["action"][0][:26] - frames["state"][0][:26]).max() < 0.05
+    env.close()
+    pick = DecoSimEnv("pick_place", image_size=SIZE, render=False)
+    with pytest.raises(NotImplementedError, match="cannot take over"):
+        make_expert(pick).take_over()
+    pick.close()
+    with pytest.raises(ValueError, match="cannot take over"):
+        record_takeovers(lambda env: None, "pick_place", 1, tmp_path / "x")
+    args = ["sim", "takeover", "--task", "pick_place", "--checkpoint", "unused", "--episodes", "1"]
+    assert main([*args, "--out", str(tmp_path / "x")]) == 2  # one line, no traceback

@@ -140,6 +140,22 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "injection, as DART; default 0); a folder holds one recipe",
     )
     p.add_argument(
+        "--takeover-from",
+        default=None,
+        metavar="FOLDER:POLICY",
+        help="DAgger-style data: POLICY, trained in the benchmark folder FOLDER, drives episodes of every task "
+        "until its pads first read a force; the expert takes over from there, and its successful takeovers "
+        "join the demonstrations every policy here trains on (cells takeover:TASK; seeds from 400000); a "
+        "folder holds one recipe",
+    )
+    p.add_argument(
+        "--takeover-episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="successful takeovers per task (default 40)",
+    )
+    p.add_argument(
         "--eval-batch",
         type=int,
         default=None,
@@ -173,7 +189,8 @@ def make_recipe(args: argparse.Namespace):
     changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
-    for key in ("demos", "eval_episodes", "n_action_steps", "contact_weight", "action_noise"):
+    keys = ("demos", "eval_episodes", "n_action_steps", "contact_weight", "action_noise", "takeover_episodes")
+    for key in (*keys, "takeover_from"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.image_size:

@@ -31,6 +31,9 @@ from pathlib import Path
 from deco import atomic
 
 EVAL_SEED = 100_000
+# Seeds of the takeover recordings (`Recipe.takeover_from`): apart from the demonstrations' (0, 1, ...), the
+# evaluation's and the tuning (200,000+) and budget (300,000+) seeds the README's diagnostics use.
+TAKEOVER_SEED = 400_000
 # Episodes an evaluation cell runs side by side (deco.eval.rollout's batch_size): how it computes, not what
 # it measures, so it is not part of the recipe; each cell records its own.
 EVAL_BATCH = 8
@@ -82,6 +85,12 @@ class Recipe:
     # each draw held for n_action_steps control steps, the frames keeping the expert's own actions
     # (deco.sim.record, noise injection as DART); 0 = the expert's own path.
     action_noise: float = 0.0
+    # DAgger-style data (deco.sim.record.record_takeovers): "FOLDER:POLICY" names a policy trained in another
+    # benchmark folder; for every task it drives `takeover_episodes` episodes from TAKEOVER_SEED on until
+    # its pads first read a force, the expert takes over from there, and the successful takeovers (the
+    # expert's frames only) join the demonstrations every policy here trains on. None: demonstrations only.
+    takeover_from: str | None = None
+    takeover_episodes: int = 40
 
     def __post_init__(self) -> None:
         from deco.config import get_preset
@@ -116,7 +125,21 @@ class Recipe:
             )
         from deco.sim.record import check_noise
 
-        check_noise(self.action_noise, noise_hold=self.n_action_steps)  # each draw held for a chunk's actions
+        check_noise(self.action_noise, noise_hold=self.n_action_steps)
+        if self.takeover_from is not None:
+            from deco.sim.experts import EXPERTS
+
+            folder, _, policy = self.takeover_from.rpartition(":")
+            if not folder or not policy:
+                raise ValueError(f"takeover_from is FOLDER:POLICY, got {self.takeover_from!r}")
+            if self.takeover_episodes < 1:
+                raise ValueError(f"takeover_episodes must be >= 1, got {self.takeover_episodes}")
+            cannot = [t for t in self.tasks if not EXPERTS[t].can_take_over()]
+            if cannot:
+                raise ValueError(
+                    f"takeover_from: the experts of {cannot} have no resume script, so they cannot take over "
+                    f"from a policy; those that can: {sorted(t for t, e in EXPERTS.items() if e.can_take_over())}"
+                )  # each draw held for a chunk's actions
         # the baselines' configs have no action_frame: they predict absolute targets
         relative = [
             p.name
@@ -168,6 +191,8 @@ def hidden_evals(recipe: Recipe) -> list[tuple[str, str]]:
 def cell_names(recipe: Recipe) -> list[str]:
     """Every cell of the recipe, in the order they run."""
     cells = [f"record:{t}" for t in recipe.tasks]
+    if recipe.takeover_from is not None:
+        cells += [f"takeover:{t}" for t in recipe.tasks]
     cells += [f"train:{p.name}" for p in recipe.policies]
     cells += [f"eval:{p.name}:{t}" for p in recipe.policies for t in recipe.tasks]
     cells += [f"eval-hidden:{n}:{t}" for n, t in hidden_evals(recipe)]
@@ -196,6 +221,8 @@ def select_cells(recipe: Recipe, patterns: list[str] | None) -> list[str]:
                 need.add(f"train:{rest[0]}")
             if kind == "train":
                 need.update(f"record:{t}" for t in recipe.tasks)
+                if recipe.takeover_from is not None:
+                    need.update(f"takeover:{t}" for t in recipe.tasks)
                 if specs[rest[0]].base:
                     need.add(f"train:{specs[rest[0]].base}")
         grew = not need <= chosen
@@ -279,6 +306,8 @@ class LearningBenchmark:
             try:
                 if kind == "record":
                     result = self.record(rest[0])
+                elif kind == "takeover":
+                    result = self.takeover(rest[0])
                 elif kind == "train":
                     result = self.train(rest[0])
                 else:
@@ -325,6 +354,38 @@ class LearningBenchmark:
             noise_hold=r.n_action_steps,
         )
         return {"line": f"{summary['episodes']} demos, {summary['frames']} frames", **summary}
+
+    def takeover(self, task: str) -> dict:
+        """The expert's takeovers from `Recipe.takeover_from`'s policy on `task`, into demos/TASK-takeover."""
+        from deco.eval.rollout import checkpoint_policy
+        from deco.sim.record import record_takeovers
+
+        r = self.recipe
+        folder, _, policy = str(r.takeover_from).rpartition(":")
+        cell = Path(folder) / "cells" / f"train__{policy}.json"
+        if not cell.is_file():
+            raise FileNotFoundError(f"takeover_from {r.takeover_from!r}: no trained {policy} there ({cell})")
+        trained = json.loads(cell.read_text())
+        base = trained["base_checkpoint"] or trained["checkpoint"]
+        factory = functools.partial(
+            checkpoint_policy, base, trained["adapter"], n_action_steps=r.n_action_steps
+        )
+        out = self.demos(f"{task}-takeover")
+        if out.exists():
+            shutil.rmtree(out)  # a half-written recording is redone whole
+        summary = record_takeovers(
+            factory,
+            task,
+            r.takeover_episodes,
+            out,
+            seed=TAKEOVER_SEED,
+            image_size=r.image_size,
+            overwrite=True,
+        )
+        steps = summary.get("takeover_steps", [])
+        median = sorted(steps)[len(steps) // 2] if steps else None
+        line = f"{summary['episodes']} takeovers, {summary['frames']} frames, taken over at step {median} (median)"
+        return {"line": line, "checkpoint": base, "adapter": trained["adapter"], **summary}
 
     def train(self, name: str) -> dict:
         from deco.config import get_preset
@@ -452,12 +513,16 @@ class LearningBenchmark:
                     }
                 )
         record = {t: self.result(f"record:{t}") for t in self.recipe.tasks}
+        takeover = (
+            {t: self.result(f"takeover:{t}") for t in self.recipe.tasks} if self.recipe.takeover_from else {}
+        )
         paired = self.paired()
         results = {
             "recipe": _recipe_json(self.recipe),
             "machine": _machine(),
             "eval_seed": EVAL_SEED,
             "record": record,
+            "takeover": takeover,
             "rows": rows,
             "paired": paired,
             "cpu_s_total": sum(

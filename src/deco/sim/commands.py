@@ -1,4 +1,5 @@
-"""`deco sim expert` and `deco sim record`: run the scripted experts, record their demonstrations."""
+"""`deco sim expert`, `deco sim record` and `deco sim takeover`: run the scripted experts, record their
+demonstrations, and record them taking over from a trained policy (DAgger-style data)."""
 
 from __future__ import annotations
 
@@ -55,6 +56,27 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     p.set_defaults(func=_record)
 
+    p = verbs.add_parser(
+        "takeover",
+        help="record the expert taking over from a trained policy at the pads' first reading (DAgger-style)",
+        description="A trained policy drives each episode until its pads first read a force; the task's "
+        "expert then takes over from that state and finishes. The successful takeovers are written (only "
+        "the expert's frames), to train on beside the demonstrations.",
+    )
+    p.add_argument("--checkpoint", required=True, help="the policy's checkpoint (the base, for an adapter)")
+    p.add_argument("--adapter", default=None, help="a tactile adapter folder on that base")
+    p.add_argument("--task", required=True, help="a task whose expert can take over (plug_insert)")
+    p.add_argument("--episodes", type=int, required=True, help="number of successful takeovers to keep")
+    p.add_argument("--out", required=True, help="output folder (DECO-50 layout) or LeRobot dataset root")
+    p.add_argument("--format", choices=("deco50", "lerobot"), default="deco50")
+    p.add_argument(
+        "--seed", type=int, default=400_000, help="episode seeds from here (default apart from the others)"
+    )
+    p.add_argument("--image-size", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
+    p.add_argument("--n-action-steps", type=int, default=None, help="actions the policy executes per chunk")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_takeover)
+
 
 def _expert(args: argparse.Namespace) -> int:
     import functools
@@ -108,6 +130,29 @@ def _record(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         action_noise=args.action_noise,
         noise_hold=args.noise_hold,
+    )
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _takeover(args: argparse.Namespace) -> int:
+    import functools
+
+    from deco.eval.rollout import checkpoint_policy
+    from deco.sim.record import record_takeovers
+
+    factory = functools.partial(
+        checkpoint_policy, args.checkpoint, args.adapter, n_action_steps=args.n_action_steps
+    )
+    summary = record_takeovers(
+        factory,
+        args.task,
+        args.episodes,
+        args.out,
+        fmt=args.format,
+        seed=args.seed,
+        image_size=tuple(args.image_size),
+        overwrite=args.overwrite,
     )
     print(json.dumps(summary, indent=2))
     return 0

@@ -10,14 +10,22 @@ their commanded poses, not from the measured ones, so the next actions steer bac
 demonstrations then visit the states just off the expert's path, with the touch they bring (a palm that
 comes down too far presses harder), labelled with what the expert does there. `noise_hold` keeps each draw
 for that many control steps, as a policy that executes several actions of a chunk errs for all of them.
+
+`record_takeovers` records from a learned policy's own states instead (an expert intervention, as in
+HG-DAgger: Kelly et al., 2019): the policy drives until the pads first read a force, then the expert takes
+over from that state (`ScriptedExpert.take_over`) and finishes the episode. Only the expert's frames are
+kept: what the policy met on arriving (its speed, what its pads read), labelled with what the expert does
+from there. The policy comes in as any object with `reset()` and `select_action(obs)`, so this module
+imports nothing of the learned side.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
@@ -32,6 +40,7 @@ from deco.constants import (
     image_key,
     tactile_key,
 )
+from deco.sim.tactile import pad_force
 
 if TYPE_CHECKING:
     from deco.sim.env import DecoSimEnv
@@ -40,6 +49,14 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 Format = Literal["deco50", "lerobot"]
 ARM_JOINTS = np.r_[LEFT_ARM_SLICE, RIGHT_ARM_SLICE]  # the 14 arm joints of the 28-D action
+
+
+class Driver(Protocol):
+    """What drives the robot before an expert takes over: deco's PolicyRuntime, or a scripted expert."""
+
+    def reset(self) -> None: ...
+
+    def select_action(self, obs: dict) -> Any: ...
 
 
 @dataclass
@@ -53,9 +70,14 @@ class Episode:
     success: bool = False
     stage: int = 0
     seed: int = 0
+    takeover: int | None = None  # the control step an expert took over from a policy (record_takeovers)
 
     def __len__(self) -> int:
         return len(self.state)
+
+    def tactile_obs(self) -> list[dict[str, np.ndarray]]:
+        """Each frame's taxels keyed as in the observation (`tactile_key`)."""
+        return [{tactile_key(s): self.tactile[s][i] for s in TACTILE_SENSORS} for i in range(len(self))]
 
     def arrays(self) -> dict:
         return {
@@ -103,6 +125,47 @@ def run_expert_episode(
     return ep
 
 
+def touched(obs: dict) -> bool:
+    """Whether any hand's pads read a force in this observation."""
+    return any(pad_force(obs[tactile_key(s)]) > 0 for s in TACTILE_SENSORS)
+
+
+def run_takeover_episode(env: DecoSimEnv, policy: Driver, expert: ScriptedExpert, seed: int) -> Episode:
+    """`policy` drives from `env.reset(seed)` until the pads first read a force; from that control step on
+    the expert drives (`take_over`), and only its frames are kept (`Episode.takeover` is the step; None and
+    no frames when the pads never read anything). A policy with a `features` mapping (deco's
+    PolicyRuntime) is shown only the observation keys it names, as in the closed-loop evaluation."""
+    if not expert.can_take_over():
+        raise NotImplementedError(f"{type(expert).__name__} has no resume script: it cannot take over")
+    features = getattr(policy, "features", None)
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    expert.reset()
+    ep = Episode(seed=seed)
+    step = 0
+    while True:
+        if ep.takeover is None and touched(obs):
+            ep.takeover = step
+            expert.take_over()
+        if ep.takeover is None:
+            shown = obs if features is None else {k: v for k, v in obs.items() if k in features}
+            action = np.asarray(policy.select_action(shown), dtype=np.float32)
+        else:
+            action = np.asarray(expert.select_action(obs), dtype=np.float32)
+            for cam in CAMERAS:
+                ep.images[cam].append(obs[image_key(cam)])
+            ep.state.append(obs[OBS_STATE])
+            ep.action.append(action)
+            for s in TACTILE_SENSORS:
+                ep.tactile[s].append(obs[tactile_key(s)])
+        obs, _, terminated, truncated, info = env.step(action)
+        step += 1
+        if terminated or truncated:
+            break
+    ep.success, ep.stage = bool(info["success"]), int(info["stage"])
+    return ep
+
+
 def record_demos(
     task: str,
     episodes: int,
@@ -123,13 +186,67 @@ def record_demos(
     `action_noise` (rad) and `noise_hold` (control steps) perturb what the robot executes, not what is
     recorded (the module docstring).
     """
+    check_noise(action_noise, noise_hold)
+
+    def run(env: DecoSimEnv, expert: ScriptedExpert, s: int) -> Episode:
+        return run_expert_episode(env, expert, s, action_noise=action_noise, noise_hold=noise_hold)
+
+    summary = _record(task, episodes, out, fmt, seed, run, image_size, max_attempts, overwrite)
+    return {**summary, "action_noise": action_noise, "noise_hold": noise_hold}
+
+
+def record_takeovers(
+    policy_factory: Callable[[DecoSimEnv], Driver],
+    task: str,
+    episodes: int,
+    out: str | Path,
+    fmt: Format = "deco50",
+    seed: int = 0,
+    *,
+    image_size: tuple[int, int] = (240, 320),
+    max_attempts: int | None = None,
+    overwrite: bool = False,
+) -> dict:
+    """Record `episodes` successful expert takeovers of `task` into `out` (`run_takeover_episode`: the
+    policy `policy_factory(env)` builds drives until the pads first read a force, the expert finishes;
+    only its frames are written). An episode in which the pads never read anything, or the expert fails
+    from the state it took over, is not written. Layouts as `record_demos`."""
+    from deco.sim.experts import EXPERTS
+
+    if task in EXPERTS and not EXPERTS[task].can_take_over():
+        raise ValueError(
+            f"the {task} expert has no resume script, so it cannot take over from a policy; experts that "
+            f"can: {sorted(n for n, e in EXPERTS.items() if e.can_take_over())}"
+        )
+    policy: Driver | None = None
+
+    def run(env: DecoSimEnv, expert: ScriptedExpert, s: int) -> Episode:
+        nonlocal policy
+        if policy is None:  # built once, for the one environment `_record` makes
+            policy = policy_factory(env)
+        return run_takeover_episode(env, policy, expert, s)
+
+    return _record(task, episodes, out, fmt, seed, run, image_size, max_attempts, overwrite)
+
+
+def _record(
+    task: str,
+    episodes: int,
+    out: str | Path,
+    fmt: Format,
+    seed: int,
+    run: Callable[[DecoSimEnv, ScriptedExpert, int], Episode],
+    image_size: tuple[int, int],
+    max_attempts: int | None,
+    overwrite: bool,
+) -> dict:
+    """Run `run(env, expert, seed)` on seeds from `seed` on and write the successful episodes to `out`."""
     from deco.sim.env import DecoSimEnv
 
     if fmt not in ("deco50", "lerobot"):
         raise ValueError(f"unknown demo format {fmt!r}; choose 'deco50' or 'lerobot'")
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
-    check_noise(action_noise, noise_hold)
     out = Path(out)
     if fmt == "deco50" and out.exists() and any(out.glob("episode_*")) and not overwrite:
         raise FileExistsError(f"{out} already holds episodes (pass overwrite=True to replace them)")
@@ -149,7 +266,7 @@ def record_demos(
         writer = LeRobotWriter(
             out, fps=FPS, tasks=[t.description or t.name for t in registered], overwrite=overwrite
         )
-    kept, failed, lengths = 0, [], []
+    kept, failed, lengths, takeovers = 0, [], [], []
     from tqdm.auto import tqdm
 
     bar = tqdm(total=episodes, desc=f"record {task}", unit="demo", disable=None)  # off when not a terminal
@@ -157,10 +274,8 @@ def record_demos(
         for attempt in range(max_attempts):
             if kept == episodes:
                 break
-            ep = run_expert_episode(
-                env, expert, seed + attempt, action_noise=action_noise, noise_hold=noise_hold
-            )
-            if not ep.success:
+            ep = run(env, expert, seed + attempt)
+            if not ep.success or len(ep) == 0:
                 failed.append(ep.seed)
                 log.info("seed %d: expert failed at stage %d, not recorded", ep.seed, ep.stage)
                 continue
@@ -176,6 +291,8 @@ def record_demos(
             kept += 1
             bar.update(1)
             lengths.append(len(ep))
+            if ep.takeover is not None:
+                takeovers.append(ep.takeover)
         if kept < episodes:
             raise RuntimeError(
                 f"the {task} expert succeeded on only {kept} of {max_attempts} seeds from {seed}; "
@@ -194,7 +311,7 @@ def record_demos(
     finally:
         bar.close()
         env.close()
-    return {
+    summary = {
         "task": task,
         "format": fmt,
         "out": str(out),
@@ -202,6 +319,7 @@ def record_demos(
         "frames": int(sum(lengths)),
         "failed_seeds": failed,
         "mean_length": float(np.mean(lengths)),
-        "action_noise": action_noise,
-        "noise_hold": noise_hold,
     }
+    if takeovers:
+        summary["takeover_steps"] = takeovers
+    return summary

@@ -110,10 +110,25 @@ class ScriptedExpert:
         self.pose: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.hand: dict[str, np.ndarray] = {}
         self._script: Iterator[np.ndarray] | None = None
+        self._resuming = False
+
+    @classmethod
+    def can_take_over(cls) -> bool:
+        """Whether the expert has a `resume` script, to take over from a policy mid-episode."""
+        return cls.resume is not ScriptedExpert.resume
 
     # ---- policy interface ---------------------------------------------------------------------
     def reset(self) -> None:
         self._script = None  # the script restarts from the next observation's posture
+        self._resuming = False
+
+    def take_over(self) -> None:
+        """Take the robot over from whatever drove it so far (a learned policy, for DAgger-style data):
+        the next `select_action` starts `resume()` from the measured posture, not the script's beginning."""
+        if not self.can_take_over():
+            raise NotImplementedError(f"{type(self).__name__} has no resume script: it cannot take over")
+        self._script = None
+        self._resuming = True
 
     def select_action(self, obs: dict) -> np.ndarray:
         if self.blind is not None:
@@ -127,13 +142,18 @@ class ScriptedExpert:
                 side: self.ik[side].forward(self.action[ARM_SLICES[side]]) for side in ("left", "right")
             }
             self.hand = {side: self.action[HAND_SLICES[side]].copy() for side in ("left", "right")}
-            self._script = self.script()
+            self._script = self.resume() if self._resuming else self.script()
         try:
             return next(self._script).astype(np.float32)
         except StopIteration:
             return self.action.astype(np.float32)
 
     def script(self) -> Iterator[np.ndarray]:
+        raise NotImplementedError
+
+    def resume(self) -> Iterator[np.ndarray]:
+        """The rest of the task from a state the script did not bring about (`take_over`); an expert that
+        has one overrides this."""
         raise NotImplementedError
 
     # ---- motion helpers -----------------------------------------------------------------------

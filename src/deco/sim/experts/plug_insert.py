@@ -55,6 +55,19 @@ class PlugInsertExpert(ScriptedExpert):
             goal[2] -= self.blind["push_depth"]
             steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
             yield from self.move(steps, right=(goal, PALM_DOWN))
+        yield from self._let_go(above)
+
+    def resume(self) -> Iterator[np.ndarray]:
+        """Taken over from a policy (`take_over`, usually at the pads' first reading): push on by touch from
+        the measured palm, its x and y kept, then let go as the script does."""
+        task: PlugInsert = self.env.task
+        d = self.env.data
+        plug = d.xpos[task.plug]
+        above = np.array([plug[0] - 0.01, plug[1], task.cap_top(d) + 0.06])
+        yield from self._push_by_touch(self.pose["right"][0].copy())
+        yield from self._let_go(above)
+
+    def _let_go(self, above: np.ndarray) -> Iterator[np.ndarray]:
         # Letting go starts with the thumb: its rotation, which stays at 0 through the approach and the push,
         # carries the decision to let go into the joints, so that one frame of the release (the hand still
         # on the cap, or a few millimetres above it) tells it from the push and from the approach.
