@@ -314,8 +314,8 @@ def test_takeovers_come_from_a_policy_trained_elsewhere_and_join_what_every_poli
         "takeover:plug_insert",
         "train:DECO",
     ]
-    with pytest.raises(ValueError, match=r"experts of \['lid_press'\] have no resume script"):
-        make_recipe(parse(["bench", "learning", *TINY, "--takeover-from", f"{source}:DECO.p"]))
+    with pytest.raises(ValueError, match=r"experts of \['pick_place'\] have no resume script"):
+        make_recipe(parse(["bench", "learning", *TINY[:2], "--takeover-from", f"{source}:DECO.p"]))
     with pytest.raises(ValueError, match="FOLDER:POLICY"):
         make_recipe(parse(["bench", "learning", *plug, "--takeover-from", "DECO.p"]))
     bench = LearningBenchmark(tmp_path / "second", recipe)

@@ -134,6 +134,12 @@ def test_the_expert_takes_over_from_a_policy_at_the_first_touch_and_only_its_fra
     frames = ep.arrays()
     assert np.abs(frames["action"][0][:26] - frames["state"][0][:26]).max() < 0.05
     env.close()
+    # lid_press's expert takes over from a press too deep for its latch, and latches it
+    env = DecoSimEnv("lid_press", image_size=SIZE, render=True)
+    deep = make_expert(env, blind={"press_depth": 0.02, "retry_scale": 1.0})
+    assert not run_expert_episode(env, deep, seed=0).success
+    assert run_takeover_episode(env, deep, make_expert(env), seed=0).success
+    env.close()
     pick = DecoSimEnv("pick_place", image_size=SIZE, render=False)
     with pytest.raises(NotImplementedError, match="cannot take over"):
         make_expert(pick).take_over()

@@ -40,14 +40,31 @@ class LidPressExpert(ScriptedExpert):
 
     def script(self) -> Iterator[np.ndarray]:
         task: LidPress = self.env.task
+        above = yield from self.approach_from_above(self.env.data.xpos[task.lid], task.lid_top(self.env.data))
+        yield from self._presses(above)
+
+    def resume(self) -> Iterator[np.ndarray]:
+        """Taken over from a policy (`take_over`, usually at the pads' first reading): take the lid on to its
+        stop from the measured palm, its x and y kept, press by touch and let go; retry as the script does."""
+        task: LidPress = self.env.task
         d = self.env.data
-        above = yield from self.approach_from_above(d.xpos[task.lid], task.lid_top(d))
+        lid = d.xpos[task.lid]
+        above = np.array([lid[0] - 0.01, lid[1], task.lid_top(d) + 0.06])
+        yield from self._presses(above, start=self.pose["right"][0].copy())
+
+    def _presses(self, above: np.ndarray, start: np.ndarray | None = None) -> Iterator[np.ndarray]:
+        """Up to ATTEMPTS presses from `above` (the first from `start` when given), until the lid latches."""
+        task: LidPress = self.env.task
+        d = self.env.data
         scale = 1.0
         for _attempt in range(ATTEMPTS):
-            touch = above.copy()
-            touch[2] = task.lid_top(d) + 0.012
-            yield from self.move(15, right=(touch, PALM_DOWN))
-            pos = touch.copy()
+            if start is None:
+                touch = above.copy()
+                touch[2] = task.lid_top(d) + 0.012
+                yield from self.move(15, right=(touch, PALM_DOWN))
+                pos = touch.copy()
+            else:
+                pos, start = start, None
             for _ in range(60):
                 if d.qpos[task.qadr] < -LID_TRAVEL + ON_STOP:
                     break
