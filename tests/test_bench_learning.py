@@ -306,9 +306,18 @@ def test_takeovers_come_from_a_policy_trained_elsewhere_and_join_what_every_poli
     plug = [*TINY[:2], "--tasks", "plug_insert", *TINY[4:]]
     source = tmp_path / "first"
     recipe = make_recipe(
-        parse(["bench", "learning", *plug, "--takeover-from", f"{source}:DECO.p", "--takeover-episodes", "3"])
+        parse(
+            ["bench", "learning", *plug, "--takeover-from", f"{source}:DECO.p", "--takeover-episodes", "3"]
+            + ["--takeover-delay", "20"]
+        )
     )
-    assert (recipe.takeover_from, recipe.takeover_episodes) == (f"{source}:DECO.p", 3)
+    assert (recipe.takeover_from, recipe.takeover_episodes, recipe.takeover_delay) == (
+        f"{source}:DECO.p",
+        3,
+        20,
+    )
+    with pytest.raises(ValueError, match="takeover_delay >= 0"):
+        replace(recipe, takeover_delay=-1)
     assert select_cells(recipe, ["train:DECO"]) == [
         "record:plug_insert",
         "takeover:plug_insert",
@@ -336,7 +345,7 @@ def test_takeovers_come_from_a_policy_trained_elsewhere_and_join_what_every_poli
     # the source's base and adapter, executing the recipe's actions per chunk, on seeds of their own
     assert factory.args == ("base/step", "ada") and factory.keywords["n_action_steps"] == 4
     assert (task, episodes, out) == ("plug_insert", 3, bench.demos() / "plug_insert-takeover")
-    assert kw["seed"] == 400_000 and "step 6 (median)" in result["line"]
+    assert (kw["seed"], kw["max_delay"]) == (400_000, 20) and "step 6 (median)" in result["line"]
     bench.check_folder()
     with pytest.raises(ValueError, match="another recipe"):  # other takeovers may not share the folder
         LearningBenchmark(tmp_path / "second", replace(recipe, takeover_from=None)).check_folder()

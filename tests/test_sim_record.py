@@ -133,6 +133,16 @@ def test_the_expert_takes_over_from_a_policy_at_the_first_touch_and_only_its_fra
     # From there the expert's own push: what it commands first continues from the measured posture.
     frames = ep.arrays()
     assert np.abs(frames["action"][0][:26] - frames["state"][0][:26]).max() < 0.05
+    # Later: from a push too shallow for this seat, after the hand began to let go and lifted, the expert
+    # comes back down, pushes on by touch and seats it.
+    shallow = make_expert(env, blind={"push_depth": 0.006})
+    alone = run_expert_episode(env, shallow, seed=3)
+    first = next(i for i, obs in enumerate(alone.tactile_obs()) if touched(obs))
+    assert not alone.success
+    late = run_takeover_episode(env, shallow, make_expert(env), seed=3, delay=40)
+    assert late.success and late.takeover == first + 40 and not touched(late.tactile_obs()[0])
+    with pytest.raises(ValueError, match="delay"):
+        run_takeover_episode(env, shallow, make_expert(env), seed=3, delay=-1)
     env.close()
     # lid_press's expert takes over from a press too deep for its latch, and latches it
     env = DecoSimEnv("lid_press", image_size=SIZE, render=True)

@@ -156,6 +156,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="successful takeovers per task (default 40)",
     )
     p.add_argument(
+        "--takeover-delay",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the expert takes over a number of control steps after the pads' first reading drawn uniformly "
+        "from 0 to N per episode (default 0: at the first reading)",
+    )
+    p.add_argument(
         "--eval-batch",
         type=int,
         default=None,
@@ -189,8 +197,8 @@ def make_recipe(args: argparse.Namespace):
     changes = {"policies": tuple(policies), "touch_hidden": tuple(hidden)}
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
-    keys = ("demos", "eval_episodes", "n_action_steps", "contact_weight", "action_noise", "takeover_episodes")
-    for key in (*keys, "takeover_from"):
+    keys = ("demos", "eval_episodes", "n_action_steps", "contact_weight", "action_noise", "takeover_from")
+    for key in (*keys, "takeover_episodes", "takeover_delay"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.image_size:

@@ -91,6 +91,10 @@ class Recipe:
     # expert's frames only) join the demonstrations every policy here trains on. None: demonstrations only.
     takeover_from: str | None = None
     takeover_episodes: int = 40
+    # the takeover comes a number of control steps after the pads' first reading drawn uniformly from 0 to
+    # this per episode: 0 takes over at the first touch, more lets the policy's own pushes, lift-offs and
+    # returns come first
+    takeover_delay: int = 0
 
     def __post_init__(self) -> None:
         from deco.config import get_preset
@@ -132,8 +136,11 @@ class Recipe:
             folder, _, policy = self.takeover_from.rpartition(":")
             if not folder or not policy:
                 raise ValueError(f"takeover_from is FOLDER:POLICY, got {self.takeover_from!r}")
-            if self.takeover_episodes < 1:
-                raise ValueError(f"takeover_episodes must be >= 1, got {self.takeover_episodes}")
+            if self.takeover_episodes < 1 or self.takeover_delay < 0:
+                raise ValueError(
+                    f"takeover_episodes must be >= 1 and takeover_delay >= 0, got {self.takeover_episodes} "
+                    f"and {self.takeover_delay}"
+                )
             cannot = [t for t in self.tasks if not EXPERTS[t].can_take_over()]
             if cannot:
                 raise ValueError(
@@ -381,6 +388,7 @@ class LearningBenchmark:
             seed=TAKEOVER_SEED,
             image_size=r.image_size,
             overwrite=True,
+            max_delay=r.takeover_delay,
         )
         steps = summary.get("takeover_steps", [])
         median = sorted(steps)[len(steps) // 2] if steps else None

@@ -74,6 +74,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--image-size", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
     p.add_argument("--n-action-steps", type=int, default=None, help="actions the policy executes per chunk")
+    p.add_argument(
+        "--max-delay",
+        type=int,
+        default=0,
+        metavar="N",
+        help="take over a number of control steps after the first reading drawn uniformly from 0 to N per "
+        "episode (default 0: at the first reading)",
+    )
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_takeover)
 
@@ -153,6 +161,7 @@ def _takeover(args: argparse.Namespace) -> int:
         seed=args.seed,
         image_size=tuple(args.image_size),
         overwrite=args.overwrite,
+        max_delay=args.max_delay,
     )
     print(json.dumps(summary, indent=2))
     return 0

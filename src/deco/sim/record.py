@@ -130,11 +130,15 @@ def touched(obs: dict) -> bool:
     return any(pad_force(obs[tactile_key(s)]) > 0 for s in TACTILE_SENSORS)
 
 
-def run_takeover_episode(env: DecoSimEnv, policy: Driver, expert: ScriptedExpert, seed: int) -> Episode:
-    """`policy` drives from `env.reset(seed)` until the pads first read a force; from that control step on
-    the expert drives (`take_over`), and only its frames are kept (`Episode.takeover` is the step; None and
-    no frames when the pads never read anything). A policy with a `features` mapping (deco's
-    PolicyRuntime) is shown only the observation keys it names, as in the closed-loop evaluation."""
+def run_takeover_episode(
+    env: DecoSimEnv, policy: Driver, expert: ScriptedExpert, seed: int, delay: int = 0
+) -> Episode:
+    """`policy` drives from `env.reset(seed)` until `delay` control steps after the pads first read a force;
+    from that step on the expert drives (`take_over`), and only its frames are kept (`Episode.takeover` is
+    the step; None and no frames when the episode ended before it). A policy with a `features` mapping
+    (deco's PolicyRuntime) is shown only the observation keys it names, as in the closed-loop evaluation."""
+    if delay < 0:
+        raise ValueError(f"delay must be a non-negative number of control steps, got {delay}")
     if not expert.can_take_over():
         raise NotImplementedError(f"{type(expert).__name__} has no resume script: it cannot take over")
     features = getattr(policy, "features", None)
@@ -142,9 +146,11 @@ def run_takeover_episode(env: DecoSimEnv, policy: Driver, expert: ScriptedExpert
     policy.reset()
     expert.reset()
     ep = Episode(seed=seed)
-    step = 0
+    step, first_touch = 0, None
     while True:
-        if ep.takeover is None and touched(obs):
+        if first_touch is None and touched(obs):
+            first_touch = step
+        if ep.takeover is None and first_touch is not None and step >= first_touch + delay:
             ep.takeover = step
             expert.take_over()
         if ep.takeover is None:
@@ -206,11 +212,15 @@ def record_takeovers(
     image_size: tuple[int, int] = (240, 320),
     max_attempts: int | None = None,
     overwrite: bool = False,
+    max_delay: int = 0,
 ) -> dict:
     """Record `episodes` successful expert takeovers of `task` into `out` (`run_takeover_episode`: the
-    policy `policy_factory(env)` builds drives until the pads first read a force, the expert finishes;
-    only its frames are written). An episode in which the pads never read anything, or the expert fails
-    from the state it took over, is not written. Layouts as `record_demos`."""
+    policy `policy_factory(env)` builds drives until the pads first read a force, or a number of control
+    steps after that drawn uniformly from 0 to `max_delay` per episode (seeded by the episode's seed), and
+    the expert finishes; only its frames are written). An episode that ended before the takeover, or in
+    which the expert fails from the state it took over, is not written. Layouts as `record_demos`."""
+    if max_delay < 0:
+        raise ValueError(f"max_delay must be a non-negative number of control steps, got {max_delay}")
     from deco.sim.experts import EXPERTS
 
     if task in EXPERTS and not EXPERTS[task].can_take_over():
@@ -224,9 +234,11 @@ def record_takeovers(
         nonlocal policy
         if policy is None:  # built once, for the one environment `_record` makes
             policy = policy_factory(env)
-        return run_takeover_episode(env, policy, expert, s)
+        delay = int(np.random.default_rng([s, 0x7A4E]).integers(0, max_delay + 1))
+        return run_takeover_episode(env, policy, expert, s, delay=delay)
 
-    return _record(task, episodes, out, fmt, seed, run, image_size, max_attempts, overwrite)
+    summary = _record(task, episodes, out, fmt, seed, run, image_size, max_attempts, overwrite)
+    return {**summary, "max_delay": max_delay}
 
 
 def _record(

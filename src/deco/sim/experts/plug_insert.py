@@ -28,6 +28,7 @@ MAX_PUSH = 0.05  # m below the approach point at most
 # push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
 FIRST_TOUCH = -0.002
 APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
+RESUME_SPEED = 0.002  # m per control step, about, of a resumed approach from above the cap
 THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad of the thumb's turn to open
 
 
@@ -58,13 +59,21 @@ class PlugInsertExpert(ScriptedExpert):
         yield from self._let_go(above)
 
     def resume(self) -> Iterator[np.ndarray]:
-        """Taken over from a policy (`take_over`, usually at the pads' first reading): push on by touch from
-        the measured palm, its x and y kept, then let go as the script does."""
+        """Taken over from a policy (`take_over`): from the measured palm, its x and y kept, come quickly down to
+        the approach point over the cap where it now is if the hand is above it (a policy that lifted off),
+        push on by touch, then let go as the script does."""
         task: PlugInsert = self.env.task
         d = self.env.data
         plug = d.xpos[task.plug]
         above = np.array([plug[0] - 0.01, plug[1], task.cap_top(d) + 0.06])
-        yield from self._push_by_touch(self.pose["right"][0].copy())
+        pos = self.pose["right"][0].copy()
+        clear = task.cap_top(d) + FIRST_TOUCH + APPROACH_CLEARANCE
+        if pos[2] > clear or np.abs(self.hand["right"] - HAND_FLAT).max() > 0.05:
+            # the flat hand pushes, as in the script (a policy's may have begun to open)
+            pos[2] = min(pos[2], clear)
+            steps = int(np.clip(np.ceil((self.pose["right"][0][2] - pos[2]) / RESUME_SPEED), 3, 15))
+            yield from self.move(steps, right=(pos.copy(), PALM_DOWN), right_hand=HAND_FLAT)
+        yield from self._push_by_touch(pos)
         yield from self._let_go(above)
 
     def _let_go(self, above: np.ndarray) -> Iterator[np.ndarray]:
