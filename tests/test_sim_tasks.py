@@ -15,7 +15,15 @@ from deco.sim.experts.blind import SWEEP_SEED, blind_candidates, run_blind, swee
 from deco.sim.tasks import TASKS
 from deco.sim.tasks.lid_press import BOX_X, BOX_Y, LATCH_FORCE, LID_TRAVEL, STOP_STIFFNESS
 from deco.sim.tasks.pick_place import BLOCK_START_X, BLOCK_START_Y, PLATE_START_X, PLATE_START_Y
-from deco.sim.tasks.plug_insert import BREAK_FORCE, FRICTION, SEAT_DEPTH, SEAT_STIFFNESS, SOCKET_X, SOCKET_Y
+from deco.sim.tasks.plug_insert import (
+    BREAK_FORCE,
+    FRICTION,
+    IMPACT_FORCE,
+    SEAT_DEPTH,
+    SEAT_STIFFNESS,
+    SOCKET_X,
+    SOCKET_Y,
+)
 
 
 def _rollout(env, policy, seed):
@@ -194,6 +202,34 @@ def test_plug_breaks_when_pushed_past_its_seat():
     info = _rollout(env, deep, seed=3)
     assert info["failure"] == "broken" and env.task.peak_force > BREAK_FORCE
     assert _rollout(env, make_expert(env), seed=3)["success"]
+
+
+def test_a_blow_that_slams_the_plug_far_past_its_seat_breaks_the_pins_at_once():
+    """Within one control step the palm is driven 3 cm down onto the cap: the plug ends the step more than
+    IMPACT_FORCE's depth past its seat, and the pins break then, though the spring would push it back up
+    before a second step; a gentler blow (1.5 cm) that ends the step short of that breaks nothing."""
+    from deco.sim.experts.base import ARM_SLICES, PALM_DOWN
+    from deco.sim.record import touched
+
+    env = DecoSimEnv("plug_insert", render=False)
+    expert = make_expert(env)
+    obs, _ = env.reset(seed=3)
+    expert.reset()
+    approach = []
+    while not touched(obs):
+        approach.append(expert.select_action(obs))
+        obs, *_ = env.step(approach[-1])
+    right, palm = ARM_SLICES["right"], expert.pose["right"][0]
+    for drop, breaks in ((0.015, False), (0.03, True)):
+        q, _ = expert.ik["right"].solve(expert.action[right].copy(), palm - [0, 0, drop], PALM_DOWN, iters=30)
+        blow = approach[-1].copy()
+        blow[right] = q
+        env.reset(seed=3)
+        for a in approach:
+            env.step(a)
+        _, _, terminated, _, info = env.step(blow)
+        assert (env.task.seat_force(env.data) > IMPACT_FORCE) == breaks
+        assert terminated == breaks and (info["failure"] == "broken") == breaks
 
 
 def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():

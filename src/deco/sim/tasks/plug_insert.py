@@ -7,7 +7,9 @@ the friction it slides with. The seat is a sprung contact (SEAT_STIFFNESS): push
 on moving down at the same speed, so neither the cameras nor the arm's joints see the moment, but the
 pads feel the force rise steadily above the sliding friction; that is the moment to stop. Pushed on past
 it until the seat takes more than BREAK_FORCE for a couple of control steps, the plug's pins break and the
-episode fails ("broken"); stopped short, the plug is not seated.
+episode fails ("broken"); so do they at once when a blow drives the plug IMPACT_FORCE's depth past its seat
+within one control step (a slam that springs back before the next step is no gentler on the pins);
+stopped short, the plug is not seated.
 
 The bore's friction is MuJoCo's `frictionloss`, a soft constraint: below the limit drawn per episode its
 resistance grows with the sliding speed. At the expert's 0.4 mm per control step the pads read about
@@ -52,6 +54,10 @@ BOTTOM = 0.034  # m of travel where the cap would meet the socket's top (a hard 
 FRICTION = (1.5, 5.0)  # N of sliding friction, uniform per episode
 BREAK_FORCE = 8.0  # N on the seat that breaks the pins: 4 mm past the seat
 BREAK_STEPS = 2
+# N on the seat at the end of one control step that breaks the pins at once: 6 mm past the seat. Without it a
+# blow that slams the plug 10-15 mm past its seat and springs back within the step broke nothing (found in a
+# diffusion policy's evaluation at 493a149: 30 of its 75 successes had such a blow, 17-27 mm per step).
+IMPACT_FORCE = 12.0
 SEAT_TOLERANCE = 0.001  # the plug counts as seated within this distance of its seat
 PUSHED = 0.003  # the plug counts as pushed in past this travel
 RELEASE_CLEARANCE = 0.03
@@ -168,7 +174,7 @@ class PlugInsert(Task):
         force = self.seat_force(data)
         self.peak_force = max(self.peak_force, force)
         self._over = self._over + 1 if force > BREAK_FORCE else 0
-        if self._over >= BREAK_STEPS:
+        if self._over >= BREAK_STEPS or force > IMPACT_FORCE:
             self.broken = True
             return
         if not self.seated and self.travel(data) > self.seat_depth - SEAT_TOLERANCE:
