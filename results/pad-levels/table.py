@@ -77,6 +77,23 @@ THUMB_REPORTS = [
     ("blind expert, slow thumb", "scripted", "thumb/experts/blind/eval_info.json", None),
     *replicate_rows("thumb/evals"),
 ]  # fmt: skip
+TAKEOVER_REPORTS = [
+    ("touch expert", "scripted", "takeover/experts/expert/eval_info.json", None),
+    ("blind expert", "scripted", "takeover/experts/blind/eval_info.json", None),
+    ("DECO, demos", "4 actions per chunk", cell("takeover/plain/evals", "DECO"), None),
+    ("DECO.p, demos", "4 actions per chunk", cell("takeover/plain/evals", "DECO.p"), cell("takeover/plain/evals", "DECO")),
+    ("DECO.p, demos, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DECO.p-touch-hidden"), cell("takeover/plain/evals", "DECO.p")),
+    *replicate_rows("takeover/takeovers/evals", ", demos + takeovers"),
+]  # fmt: skip
+BASELINE_REPORTS = [
+    ("DECO", "4 actions per chunk", cell("takeover/plain/evals", "DECO"), None),
+    ("DECO.p", "4 actions per chunk", cell("takeover/plain/evals", "DECO.p"), cell("takeover/plain/evals", "DECO")),
+    ("DP, the old break rule", "4 actions per chunk", cell("takeover/oldrule/evals", "DP"), None),
+    ("DP", "4 actions per chunk", cell("takeover/plain/evals", "DP"), cell("takeover/plain/evals", "DECO")),
+    ("DP.t", "4 actions per chunk", cell("takeover/plain/evals", "DP.t"), cell("takeover/plain/evals", "DP")),
+    ("DP.t, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DP.t-touch-hidden"), cell("takeover/plain/evals", "DP.t")),
+    ("ACT", "4 actions per chunk", cell("takeover/plain/evals", "ACT"), cell("takeover/plain/evals", "DECO")),
+]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
     ("blind expert", "scripted", "noise/experts/blind/eval_info.json", None),
@@ -113,7 +130,8 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
     if paired_with:
         other = {e["seed"]: e["success"] for e in episodes(paired_with)}
         p = paired_outcomes({e["seed"]: e["success"] for e in eps}, other)
-        base = next(r[0] + ", " + r[1] for r in REPORTS + HOLD_REPORTS + THUMB_REPORTS + NOISE_REPORTS if r[2] == paired_with)
+        every = REPORTS + HOLD_REPORTS + THUMB_REPORTS + NOISE_REPORTS + TAKEOVER_REPORTS + BASELINE_REPORTS
+        base = next(r[0] + ", " + r[1] for r in every if r[2] == paired_with)
         row["paired"] = f"against {base}: {p['only_a']} / {p['only_b']}, p = {p['p_mcnemar']:.2g}"
     return row
 
@@ -171,6 +189,10 @@ def main() -> None:
     write("hold", [contact_row(*r) for r in HOLD_REPORTS], HOLD_COMMIT, HOLD_COMMAND, HOLD_NOTE, 2)
     write("thumb", [contact_row(*r) for r in THUMB_REPORTS], THUMB_COMMIT, THUMB_COMMAND, THUMB_NOTE, 2, ZEN5)
     write("noise", [contact_row(*r) for r in NOISE_REPORTS], NOISE_COMMIT, NOISE_COMMAND, NOISE_NOTE, 2, ZEN5)
+    rows = [contact_row(*r) for r in TAKEOVER_REPORTS]
+    write("takeover", rows, TAKEOVER_COMMIT, TAKEOVER_COMMAND, TAKEOVER_NOTE, 2, ZEN5)
+    rows = [contact_row(*r) for r in BASELINE_REPORTS]
+    write("baselines", rows, TAKEOVER_COMMIT, BASELINE_COMMAND, BASELINE_NOTE, 2, ZEN5)
 
 
 CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE
@@ -271,6 +293,42 @@ NOISE_NOTE = (
     "keeping the expert's actions; 40 of the first 48 seeds kept, 4,498 frames). DECO.p@1 and @2: the "
     "adapter trained again on the same base with training seeds 1 and 2. Columns as in the contact table. "
     "Reports in results/pad-levels/noise/."
+)
+TAKEOVER_COMMIT = "ba13e59"  # the break rule of every row (IMPACT_FORCE); earlier evaluations re-scored, see the note
+TAKEOVER_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
+    "--out runs/tk1 --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 --contact-weight 4 "
+    "--takeover-from runs/cw4b:DECO.p, one --cells pattern per process (the plain run's record cell and "
+    "demonstrations copied in; takeover:plug_insert, train:DECO, then two lanes); then python "
+    "results/pad-levels/table.py"
+)
+TAKEOVER_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000). 'demos': the plain run of the "
+    "noise table (runs/cw4b: 40 demonstrations, 4,485 frames, contact weight 4, 2000 steps each at batch 16). "
+    "'demos + takeovers': the same demonstrations and 40 expert takeovers from that run's DECO.p at its pads' "
+    "first reading (seeds 400,000+, 2,153 frames; recorded at d25fa88's code, uncommitted then), DECO and "
+    "the adapters trained again on both in the same recipe at 835d3b0. The break rule of ba13e59 for every row "
+    "(a blow that leaves the plug 6 mm past its seat at the end of a control step breaks the pins): the experts, "
+    "DECO on the demonstrations and the takeover run's rows with touch hidden evaluated at ba13e59; the other "
+    "rows at e1221c8 and 835d3b0, before the rule, in which no episode of theirs had such a blow (their reports' "
+    "peak seat forces are at most 12 N wherever they succeeded), so their outcomes are the rule's. Columns as "
+    "in the contact table. Reports in results/pad-levels/takeover/."
+)
+BASELINE_COMMAND = (
+    "deco bench learning --out runs/cw4b --tasks plug_insert --policies DECO DECO.p DP DP.t ACT DECO.ds "
+    "--contact-weight 4 --eval-episodes 100 [--touch-hidden DP.t DECO.ds], one --cells pattern per process "
+    "(the plain run of the noise table, its record, DECO and DECO.p cells kept); then python "
+    "results/pad-levels/table.py"
+)
+BASELINE_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000); every policy trained on the "
+    "plain run's 40 demonstrations (4,485 frames) with contact weight 4 for 2000 steps at batch 16. DP "
+    "(sim-small-dp: ResNet-18 per view with spatial softmax, the 1-D U-Net, DDPM, 10 DDIM steps), DP.t "
+    "(sim-small-dp-t: DP with DECO's taxel encoder in its global condition), ACT (sim-small-act) and DECO.ds "
+    "(touch from scratch) trained at 493a149 (DP) and ba13e59 (the rest), each with 2 torch threads. 'the "
+    "old break rule': DP evaluated at 493a149, when only a seat force above 8 N for two control steps in a "
+    "row broke the pins; every other row under ba13e59's rule (or with outcomes it leaves unchanged: DECO.p, "
+    "as the takeover table's note). Columns as in the contact table. Reports in results/pad-levels/takeover/."
 )
 
 if __name__ == "__main__":

@@ -9,6 +9,10 @@ and writes `results.json`,
 `results.md` (success, Wilson 95% interval, per-stage counts, trainable parameters, CPU time) and
 `results.png`.
 
+With `Recipe.takeover_from` a policy trained in another benchmark folder drives episodes of every task until
+its pads first read a force, the expert takes over, and those frames join the demonstrations (cells
+`takeover:TASK`; DAgger-style data, `deco.sim.record.record_takeovers`).
+
 Every cell (one recording, one training, one evaluation) writes its result file when it completes and is
 skipped when that file exists, so an interrupted run resumes where it stopped (an interrupted training
 continues from its last checkpoint); `--cells` runs a subset. Evaluation seeds start at EVAL_SEED, far
@@ -129,7 +133,7 @@ class Recipe:
             )
         from deco.sim.record import check_noise
 
-        check_noise(self.action_noise, noise_hold=self.n_action_steps)
+        check_noise(self.action_noise, noise_hold=self.n_action_steps)  # each draw held for a chunk's actions
         if self.takeover_from is not None:
             from deco.sim.experts import EXPERTS
 
@@ -146,7 +150,7 @@ class Recipe:
                 raise ValueError(
                     f"takeover_from: the experts of {cannot} have no resume script, so they cannot take over "
                     f"from a policy; those that can: {sorted(t for t, e in EXPERTS.items() if e.can_take_over())}"
-                )  # each draw held for a chunk's actions
+                )
         # the baselines' configs have no action_frame: they predict absolute targets
         relative = [
             p.name

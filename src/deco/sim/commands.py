@@ -65,7 +65,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--checkpoint", required=True, help="the policy's checkpoint (the base, for an adapter)")
     p.add_argument("--adapter", default=None, help="a tactile adapter folder on that base")
-    p.add_argument("--task", required=True, help="a task whose expert can take over (plug_insert)")
+    p.add_argument("--task", required=True, help="a task whose expert can take over (plug_insert, lid_press)")
     p.add_argument("--episodes", type=int, required=True, help="number of successful takeovers to keep")
     p.add_argument("--out", required=True, help="output folder (DECO-50 layout) or LeRobot dataset root")
     p.add_argument("--format", choices=("deco50", "lerobot"), default="deco50")
