@@ -55,8 +55,9 @@ FRICTION = (1.5, 5.0)  # N of sliding friction, uniform per episode
 BREAK_FORCE = 8.0  # N on the seat that breaks the pins: 4 mm past the seat
 BREAK_STEPS = 2
 # N on the seat at the end of one control step that breaks the pins at once: 6 mm past the seat. Without it a
-# blow that slams the plug 10-15 mm past its seat and springs back within the step broke nothing (found in a
-# diffusion policy's evaluation at 493a149: 30 of its 75 successes had such a blow, 17-27 mm per step).
+# blow that leaves the plug 6-11 mm past its seat and springs back before the next step broke nothing (found
+# in a diffusion policy's evaluation at 493a149: 30 of its 75 successes were such blows, its palm meeting the
+# cap at 22 mm per control step in the median).
 IMPACT_FORCE = 12.0
 SEAT_TOLERANCE = 0.001  # the plug counts as seated within this distance of its seat
 PUSHED = 0.003  # the plug counts as pushed in past this travel
