@@ -88,11 +88,13 @@ TAKEOVER_REPORTS = [
 BASELINE_REPORTS = [
     ("DECO", "4 actions per chunk", cell("takeover/plain/evals", "DECO"), None),
     ("DECO.p", "4 actions per chunk", cell("takeover/plain/evals", "DECO.p"), cell("takeover/plain/evals", "DECO")),
-    ("DP, the old break rule", "4 actions per chunk", cell("takeover/oldrule/evals", "DP"), None),
+    ("DP, the old break rule", "4 actions per chunk", cell("takeover/oldrule/cw4b/evals", "DP"), None),
     ("DP", "4 actions per chunk", cell("takeover/plain/evals", "DP"), cell("takeover/plain/evals", "DECO")),
     ("DP.t", "4 actions per chunk", cell("takeover/plain/evals", "DP.t"), cell("takeover/plain/evals", "DP")),
     ("DP.t, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DP.t-touch-hidden"), cell("takeover/plain/evals", "DP.t")),
     ("ACT", "4 actions per chunk", cell("takeover/plain/evals", "ACT"), cell("takeover/plain/evals", "DECO")),
+    ("DECO.ds", "4 actions per chunk", cell("takeover/plain/evals", "DECO.ds"), cell("takeover/plain/evals", "DECO")),
+    ("DECO.ds, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DECO.ds-touch-hidden"), cell("takeover/plain/evals", "DECO.ds")),
 ]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
