@@ -6,6 +6,7 @@ imports only deco.constants and numpy.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,6 +72,19 @@ class Feature:
                 f"{bad[:8].tolist()} (values {arr[bad[:4]].tolist()})"
             )
         return None
+
+
+def declared_keys(policy: Any) -> frozenset[str] | None:
+    """The observation keys a policy declares with a `features` mapping (deco's PolicyRuntime does), or None
+    for a policy that reads the whole observation (a scripted expert)."""
+    features = getattr(policy, "features", None)
+    return frozenset(features) if isinstance(features, Mapping) else None
+
+
+def select_keys(obs: dict, keys: frozenset[str] | None) -> dict:
+    """`obs` with only `keys` (all of it for None): what a policy that declares them is shown, since the
+    simulator always produces touch and a vision-only policy rightly refuses keys it was not trained on."""
+    return obs if keys is None else {k: v for k, v in obs.items() if k in keys}
 
 
 def _check_index(key: str, value: Any, n: int) -> str | None:

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+
+from deco.observation import declared_keys, select_keys
 
 log = logging.getLogger(__name__)
 
@@ -243,18 +245,14 @@ class _Rollout:
         self.env, self.policy, self.episode, self.seed, self.video_dir = env, policy, episode, seed, video_dir
         self.obs, self.info = env.reset(seed=seed)
         policy.reset()
-        # A policy that declares its input features (deco's PolicyRuntime does) is shown only those: the
-        # simulator always produces touch, and a vision-only policy rightly refuses keys it was not trained on.
-        features = getattr(policy, "features", None)
-        self.keep = set(features) if isinstance(features, Mapping) else None
+        self.keep = declared_keys(policy)  # a policy that declares its input features is shown only those
         self.title = f"{env.task.name}   episode {episode}, seed {seed}"
         self.frames = None if video_dir is None else [compose_frame(self.obs, self.info, title=self.title)]
         self.error: str | None = None
         self.done = False
 
     def observation(self) -> dict:
-        obs = self.obs
-        return obs if self.keep is None else {k: v for k, v in obs.items() if k in self.keep}
+        return select_keys(self.obs, self.keep)
 
     def act(self, action: Any) -> None:
         """Execute one action (the episode ends on termination, truncation or an error)."""

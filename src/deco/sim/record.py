@@ -40,6 +40,7 @@ from deco.constants import (
     image_key,
     tactile_key,
 )
+from deco.observation import declared_keys, select_keys
 from deco.sim.tactile import pad_force
 
 if TYPE_CHECKING:
@@ -74,6 +75,15 @@ class Episode:
 
     def __len__(self) -> int:
         return len(self.state)
+
+    def add(self, obs: dict, action: np.ndarray) -> None:
+        """Keep one frame: the observation the expert saw and the action it chose."""
+        for cam in CAMERAS:
+            self.images[cam].append(obs[image_key(cam)])
+        self.state.append(obs[OBS_STATE])
+        self.action.append(action)
+        for s in TACTILE_SENSORS:
+            self.tactile[s].append(obs[tactile_key(s)])
 
     def tactile_obs(self) -> list[dict[str, np.ndarray]]:
         """Each frame's taxels keyed as in the observation (`tactile_key`)."""
@@ -112,12 +122,7 @@ def run_expert_episode(
         action = np.asarray(expert.select_action(obs), dtype=np.float32)
         if action_noise > 0 and len(ep) % noise_hold == 0:
             noise[ARM_JOINTS] = rng.normal(0.0, action_noise, len(ARM_JOINTS))
-        for cam in CAMERAS:
-            ep.images[cam].append(obs[image_key(cam)])
-        ep.state.append(obs[OBS_STATE])
-        ep.action.append(action)
-        for s in TACTILE_SENSORS:
-            ep.tactile[s].append(obs[tactile_key(s)])
+        ep.add(obs, action)
         obs, _, terminated, truncated, info = env.step(action + noise)
         if terminated or truncated:
             break
@@ -141,7 +146,7 @@ def run_takeover_episode(
         raise ValueError(f"delay must be a non-negative number of control steps, got {delay}")
     if not expert.can_take_over():
         raise NotImplementedError(f"{type(expert).__name__} has no resume script: it cannot take over")
-    features = getattr(policy, "features", None)
+    keep = declared_keys(policy)
     obs, info = env.reset(seed=seed)
     policy.reset()
     expert.reset()
@@ -154,16 +159,10 @@ def run_takeover_episode(
             ep.takeover = step
             expert.take_over()
         if ep.takeover is None:
-            shown = obs if features is None else {k: v for k, v in obs.items() if k in features}
-            action = np.asarray(policy.select_action(shown), dtype=np.float32)
+            action = np.asarray(policy.select_action(select_keys(obs, keep)), dtype=np.float32)
         else:
             action = np.asarray(expert.select_action(obs), dtype=np.float32)
-            for cam in CAMERAS:
-                ep.images[cam].append(obs[image_key(cam)])
-            ep.state.append(obs[OBS_STATE])
-            ep.action.append(action)
-            for s in TACTILE_SENSORS:
-                ep.tactile[s].append(obs[tactile_key(s)])
+            ep.add(obs, action)
         obs, _, terminated, truncated, info = env.step(action)
         step += 1
         if terminated or truncated:
