@@ -1,10 +1,9 @@
 """The `plug_insert` expert: push the plug down in small steps, stop when the pads feel it seat.
 
-With touch, the force while the plug slides is the bore's resistance (which grows with the push's speed:
-about 0.9 N at the expert's 0.4 mm per step, `benchmarks/pad_levels.py`); when the force rises clearly
-above what it has read sliding, the plug is pressing its sprung seat: the expert backs off a little, turns
-its thumb and lets go. Blind, the push is
-a fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
+With touch, the force while the plug slides is the bore's friction, at most 1 N at any speed; when one
+frame reads more than SEAT_LEVEL, the plug is pressing its sprung seat: the expert backs off a little,
+turns its thumb and lets go. It decides on one frame of touch, as a policy does. Blind, the push is a
+fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
 
 The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
 millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
@@ -19,10 +18,9 @@ from typing import ClassVar
 import numpy as np
 
 from deco.sim.experts.base import HAND_FLAT, HAND_OPEN, PALM_DOWN, ScriptedExpert, hand_force
-from deco.sim.tasks.plug_insert import PlugInsert
+from deco.sim.tasks.plug_insert import SEAT_LEVEL, PlugInsert
 
 PUSH_STEP = 0.0004  # m per control step while pushing: 0.8 N per step more once on the seat
-SEAT_RISE = 2.0  # N above the sliding force that means "on the seat"
 MAX_PUSH = 0.05  # m below the approach point at most
 # The palm site is this far below the cap's top when the pads first read the cap (measured with the expert's
 # push on seed 100,000: the first reading at palm z 0.0850, the cap's top at 0.0870).
@@ -85,16 +83,11 @@ class PlugInsertExpert(ScriptedExpert):
         yield from self.hold(60)
 
     def _push_by_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
-        sliding: list[float] = []
         start = pos[2]
         while start - pos[2] < MAX_PUSH:
             pos[2] -= self.push_step
             yield from self.move(1, right=(pos, PALM_DOWN))
-            force = hand_force(self.obs, "right")
-            if force <= 0.0:
-                continue  # not yet on the cap
-            if len(sliding) >= 3 and force > float(np.median(sliding[-8:])) + SEAT_RISE:
+            if hand_force(self.obs, "right") > SEAT_LEVEL:
                 pos[2] += 2 * self.push_step  # on the seat: ease off
                 yield from self.move(2, right=(pos, PALM_DOWN))
                 return
-            sliding.append(force)

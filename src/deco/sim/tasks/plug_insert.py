@@ -11,11 +11,15 @@ episode fails ("broken"); so do they at once when a blow drives the plug IMPACT_
 within one control step (a slam that springs back before the next step is no gentler on the pins);
 stopped short, the plug is not seated.
 
-The bore's friction is MuJoCo's `frictionloss`, a soft constraint: below the limit drawn per episode its
-resistance grows with the sliding speed. At the expert's 0.4 mm per control step the pads read about
-0.9 N while the plug slides, whatever the friction drawn, and 1.3-2.8 N on the seat; pushed at 1.6 mm per
-step they read 2.4-3.3 N while it slides (`benchmarks/pad_levels.py`). So one frame tells sliding from
-seated only at a known speed, and the expert's rule compares with what it has read sliding.
+The bore's friction is dry friction, the same at every sliding speed: MuJoCo's `frictionloss` with its
+constraint made as stiff as the timestep allows (FRICTION_SOLREF), so the pads read the friction drawn per
+episode (FRICTION, 0.5-1.0 N) while the plug slides, at the expert's 0.4 mm per control step as at a
+policy's 1.6, and more than SEAT_LEVEL (2 N) only once the seat pushes back (`benchmarks/pad_levels.py`).
+One frame of touch tells sliding from seated at any speed, which is what a policy that reads one frame
+needs. (Until this design the constraint kept MuJoCo's default softness: below its limit the bore resisted
+in proportion to the speed, about 0.9 N at 0.4 mm per step and 2.4-3.3 N at 1.6, so a policy faster than
+its demonstrations felt "seated" while the plug still slid, and only the expert, which compared with the
+sliding force it had read, could tell.)
 
 The spring makes the seat forgiving in time, not in depth: at the expert's push speed the force takes
 about ten control steps from the seat to the break, so a policy that reacts to touch within a few
@@ -51,7 +55,14 @@ SOCKET_X, SOCKET_Y = (0.25, 0.34), (-0.20, -0.05)
 SEAT_DEPTH = (0.004, 0.026)  # m the plug travels before it seats, uniform per episode
 SEAT_STIFFNESS = 2000.0  # N/m of the sprung seat: 1 N per 0.5 mm pushed past it
 BOTTOM = 0.034  # m of travel where the cap would meet the socket's top (a hard stop)
-FRICTION = (1.5, 5.0)  # N of sliding friction, uniform per episode
+FRICTION = (0.5, 1.0)  # N of sliding friction, uniform per episode
+# The friction constraint's time constant (s) and damping ratio: twice the timestep, the stiffest MuJoCo
+# accepts, so the bore resists with its full friction at any sliding speed (the default 0.02 s made it
+# resist in proportion to the speed below that).
+FRICTION_SOLREF = (0.0045, 1.0)
+# N the pads read on the plug above which it is on its seat: above the most the bore resists sliding
+# (FRICTION[1]), 0.5-0.75 mm past the seat, where the pins break 4 mm past it.
+SEAT_LEVEL = 2.0
 BREAK_FORCE = 8.0  # N on the seat that breaks the pins: 4 mm past the seat
 BREAK_STEPS = 2
 # N on the seat at the end of one control step that breaks the pins at once: 6 mm past the seat. Without it a
@@ -85,7 +96,7 @@ class PlugInsert(Task):
             {WORLD_COLLISION}/>
       <body name="plug" pos="0 0 {plug_z:.6g}" gravcomp="1">
         <joint name="plug" type="slide" axis="0 0 1" range="-{BOTTOM} 0" damping="4" armature="0.01"
-               frictionloss="3"/>
+               frictionloss="{FRICTION[0]}" solreffriction="{fmt_vec(FRICTION_SOLREF)}"/>
         <geom name="plug_shank" type="box" size="{fmt_vec(PLUG_HALF)}" rgba="0.85 0.5 0.1 1" mass="0.05"
               {WORLD_COLLISION}/>
         <geom name="plug_cap" type="box" pos="0 0 {PLUG_HALF[2] + CAP_HALF[2]:.6g}" size="{fmt_vec(CAP_HALF)}"
