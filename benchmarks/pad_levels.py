@@ -5,9 +5,11 @@ pushing at several speeds and for a trained policy's own push.
     python benchmarks/pad_levels.py --checkpoint CK [--adapter A] --json out.json   # and the policy
 
 A policy that reads one frame of touch can stop on the seat only if the pads' reading on the seat differs
-from their reading while the plug slides, at the speeds the policy itself pushes. The expert's stop rule
-compares the force with the sliding force it has read so far (SEAT_RISE above its median), so it seats the
-plug at any speed; a policy trained on its 0.4 mm/step demonstrations learns the readings of that speed.
+from their reading while the plug slides, at the speeds the policy itself pushes. Since the bore's
+friction is dry (`deco.sim.tasks.plug_insert`) the sliding reading is the friction drawn, at most 1 N, at
+every speed, and the expert's stop rule is one frame above SEAT_LEVEL; before, the bore resisted in
+proportion to the speed, and this script showed a push at 1.6 mm/step reading what the expert's
+0.4 mm/step push read only on the seat.
 
 Per pusher, over the control steps where the hand presses the plug (more than TOUCH_FORCE between them):
 the right pads' summed reading while the plug slides (its seat spring slack, after the first 2 mm of

@@ -20,6 +20,7 @@ from deco.sim.tasks.plug_insert import (
     FRICTION,
     IMPACT_FORCE,
     SEAT_DEPTH,
+    SEAT_LEVEL,
     SEAT_STIFFNESS,
     SOCKET_X,
     SOCKET_Y,
@@ -454,10 +455,10 @@ def test_arrival_budget_stops_a_slow_push_on_the_seat_and_not_a_fast_one(tmp_pat
     assert "--episodes 2 --speeds 0.4 12 --every 1 8" in table["command"]
 
 
-def test_pad_levels_the_sliding_plug_reads_harder_the_faster_it_is_pushed(tmp_path):
-    """benchmarks/pad_levels.py: the touch expert pushing four times as fast reads more than twice the
-    sliding force (the bore's friction resists with the speed), and seats the plug either way (its rule is
-    relative to the sliding force it has read)."""
+def test_pad_levels_the_sliding_plug_reads_the_same_at_four_times_the_speed(tmp_path):
+    """benchmarks/pad_levels.py: the bore's friction is dry, so the touch expert pushing four times as fast
+    reads about the same sliding force, below SEAT_LEVEL, and seats the plug either way (its rule is one
+    frame above SEAT_LEVEL)."""
     import json
     import subprocess
     import sys
@@ -472,9 +473,9 @@ def test_pad_levels_the_sliding_plug_reads_harder_the_faster_it_is_pushed(tmp_pa
     slow, fast = json.loads(out.read_text())["results"]
     assert slow["successes"] == fast["successes"] == 1, run.stdout
     assert slow["sliding_steps"] > 0 and fast["sliding_steps"] > 0
-    assert fast["sliding_pads_n"][1] > 2 * slow["sliding_pads_n"][1]
-    # at the demonstrations' speed one frame tells sliding from seated
-    assert slow["sliding_pads_n"][2] < slow["seated_pads_n"][1]
+    assert fast["sliding_pads_n"][1] == pytest.approx(slow["sliding_pads_n"][1], rel=0.25)
+    # at either speed one frame tells sliding from seated
+    assert max(slow["sliding_pads_n"][2], fast["sliding_pads_n"][2]) < FRICTION[1] < SEAT_LEVEL
     # it lets go once the plug is home, at either speed
     assert (
         slow["releases"] == fast["releases"] == 1
