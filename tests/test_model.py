@@ -197,6 +197,31 @@ def test_timestep_embedding_uses_raw_time_sin_first():
     assert torch.allclose(e[0, :256], torch.sin(0.5 * f)) and torch.allclose(e[0, 256:], torch.cos(0.5 * f))
 
 
+def test_taxel_value_scale_turns_the_sinusoid_so_nearby_forces_give_distinct_tokens():
+    """The paper's taxel tokens embed a value in [0, 1] with frequencies of at most 1: two palm readings 0.30
+    and 0.38 (sliding and seated on plug_insert) give tokens under 1% apart. Scaled by 1000 they differ by
+    a fifth of a token's norm or more. A scale of 1 is the paper's computation exactly."""
+    from deco.constants import PAD_LAYOUTS
+    from deco.model.tactile import TaxelEncoder
+
+    torch.manual_seed(0)
+    enc = TaxelEncoder(PAD_LAYOUTS["inspire"], 2, 64, 32)
+    x = torch.zeros(2, 2, 1062)
+    x[0, 1, -112:], x[1, 1, -112:] = 0.30, 0.38  # the right palm pad
+    with torch.no_grad():
+        paper = enc(x)
+        enc.value_scale = 1000.0
+        scaled = enc(x)
+        enc.value_scale = 1.0
+        assert torch.equal(enc(x), paper)
+    gap = lambda t: ((t[0] - t[1]).norm() / t[0].norm()).item()  # noqa: E731
+    assert gap(paper) < 0.01 < 0.2 < gap(scaled)
+    cfg = ModelConfig(tactile="taxels", tactile_value_scale=1000.0)
+    assert DECO(dataclasses.replace(cfg, dim=64, heads=2, depth=1)).tac_encoder.value_scale == 1000.0
+    with pytest.raises(ValueError, match="tactile_value_scale must be > 0"):
+        ModelConfig(tactile="taxels", tactile_value_scale=0.0)
+
+
 def test_presets_all_build_and_validate():
     for name, preset in PRESETS.items():
         if name.startswith(("debug", "sim-small")):

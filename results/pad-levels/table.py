@@ -96,6 +96,11 @@ BASELINE_REPORTS = [
     ("DECO.ds", "4 actions per chunk", cell("takeover/plain/evals", "DECO.ds"), cell("takeover/plain/evals", "DECO")),
     ("DECO.ds, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DECO.ds-touch-hidden"), cell("takeover/plain/evals", "DECO.ds")),
 ]  # fmt: skip
+DRY_REPORTS = [
+    ("touch expert, dry friction", "scripted", "dry/experts/expert/eval_info.json", None),
+    ("blind expert, dry friction", "scripted", "dry/experts/blind/eval_info.json", None),
+    *replicate_rows("dry/evals"),
+]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
     ("blind expert", "scripted", "noise/experts/blind/eval_info.json", None),
@@ -132,7 +137,7 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
     if paired_with:
         other = {e["seed"]: e["success"] for e in episodes(paired_with)}
         p = paired_outcomes({e["seed"]: e["success"] for e in eps}, other)
-        every = REPORTS + HOLD_REPORTS + THUMB_REPORTS + NOISE_REPORTS + TAKEOVER_REPORTS + BASELINE_REPORTS
+        every = REPORTS + HOLD_REPORTS + THUMB_REPORTS + NOISE_REPORTS + TAKEOVER_REPORTS + BASELINE_REPORTS + DRY_REPORTS
         base = next(r[0] + ", " + r[1] for r in every if r[2] == paired_with)
         row["paired"] = f"against {base}: {p['only_a']} / {p['only_b']}, p = {p['p_mcnemar']:.2g}"
     return row
@@ -195,6 +200,8 @@ def main() -> None:
     write("takeover", rows, TAKEOVER_COMMIT, TAKEOVER_COMMAND, TAKEOVER_NOTE, 2, ZEN5)
     rows = [contact_row(*r) for r in BASELINE_REPORTS]
     write("baselines", rows, TAKEOVER_COMMIT, BASELINE_COMMAND, BASELINE_NOTE, 2, ZEN5)
+    if (HERE / cell("dry/evals", "DECO")).is_file():
+        write("dry", [contact_row(*r) for r in DRY_REPORTS if (HERE / r[2]).is_file()], DRY_COMMIT, DRY_COMMAND, DRY_NOTE, 2, ZEN5)
 
 
 CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE

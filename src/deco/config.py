@@ -48,6 +48,10 @@ class ModelConfig:
     tactile_hidden: int = 512  # hidden width of the all-taxel MLP
     tactile_scale: TactileScale = "max"  # taxels into [0, 1]: max | log | zero (deco.constants)
     tactile_region_embedding: bool = False  # learned embedding per tactile token (off in the paper)
+    # The taxel features (in [0, 1]) are multiplied by this before their sinusoidal embedding. 1 in the paper:
+    # its frequencies run from 1 down to 1e-4, so over [0, 1] every channel but a few barely turns and tokens
+    # of different forces are nearly alike; 1000 turns them as DiT's time embedding turns for its steps.
+    tactile_value_scale: float = 1.0
     tactile_image_size: tuple[int, int] = (180, 240)  # (h, w) of tactile images
     tactile_backbone: Backbone = "resnet18"  # trunk for tactile images
     adapter_rank: int = 0  # rank of the plug-in adapters; 0 = none
@@ -81,6 +85,8 @@ class ModelConfig:
                 )
         if len(self.image_size) != 2 or min(self.image_size) < 32:
             raise ValueError(f"image_size must be (H, W) with both >= 32, got {self.image_size}")
+        if not self.tactile_value_scale > 0:
+            raise ValueError(f"tactile_value_scale must be > 0, got {self.tactile_value_scale}")
         if self.tactile_scale not in TACTILE_SCALES:
             raise ValueError(f"unknown tactile_scale {self.tactile_scale!r}; choose one of {TACTILE_SCALES}")
         if self.action_frame not in ACTION_FRAMES:

@@ -67,6 +67,7 @@ class DECO(nn.Module):
                 cfg.tactile_hidden,
                 cfg.tactile_region_embedding,
                 tokens=not permuted,
+                value_scale=cfg.tactile_value_scale,
             )
         elif cfg.tactile == "images":
             n_tok = stride32_size(cfg.tactile_image_size)

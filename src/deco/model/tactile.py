@@ -19,8 +19,8 @@ class TaxelEncoder(nn.Module):
     """Taxels of S sensors -> S*P + 2P tokens (68 for two 17-pad hands).
 
     features = [per-pad means of every sensor (S*P), MLP(all taxels) (S*P)], gated as x * sigmoid(W x)
-    (W square, no bias); each gated scalar becomes a token through a sinusoidal embedding and an MLP.
-    Input taxels are scaled to [0, 1] by the policy's normaliser.
+    (W square, no bias); each gated scalar, times `value_scale` (1 in the paper), becomes a token through a
+    sinusoidal embedding and an MLP. Input taxels are scaled to [0, 1] by the policy's normaliser.
     """
 
     def __init__(
@@ -31,8 +31,10 @@ class TaxelEncoder(nn.Module):
         hidden: int,
         region_embedding: bool = False,
         tokens: bool = True,  # False: features only (the permuted pathway feeds them to AdaLN)
+        value_scale: float = 1.0,
     ) -> None:
         super().__init__()
+        self.value_scale = value_scale
         self.layout = layout
         self.num_sensors = num_sensors
         n_taxels, n_pads = layout.num_taxels, layout.num_pads
@@ -62,7 +64,7 @@ class TaxelEncoder(nn.Module):
         return x * torch.sigmoid(self.gate(x))
 
     def forward(self, taxels: Tensor) -> Tensor:  # [B, S, K] -> [B, L_tac, D]
-        tokens = self.value_embed(self.features(taxels))
+        tokens = self.value_embed(self.features(taxels) * self.value_scale)
         if self.region_embed is not None:
             tokens = tokens + self.region_embed
         return tokens
