@@ -99,7 +99,12 @@ BASELINE_REPORTS = [
 DRY_REPORTS = [
     ("touch expert, dry friction", "scripted", "dry/experts/expert/eval_info.json", None),
     ("blind expert, dry friction", "scripted", "dry/experts/blind/eval_info.json", None),
-    *replicate_rows("dry/evals"),
+    *replicate_rows("dry/plain/evals"),
+    ("DECO.p, value-resolving taxel tokens", "4 actions per chunk", cell("dry/fine/evals", "DECO.p"), cell("dry/plain/evals", "DECO")),
+    ("DECO.p, value-resolving taxel tokens, touch hidden", "4 actions per chunk", cell("dry/fine/evals", "DECO.p-touch-hidden"), cell("dry/fine/evals", "DECO.p")),
+    ("DP", "4 actions per chunk", cell("dry/plain/evals", "DP"), cell("dry/plain/evals", "DECO")),
+    ("DP.t", "4 actions per chunk", cell("dry/plain/evals", "DP.t"), cell("dry/plain/evals", "DP")),
+    ("DP.t, touch hidden", "4 actions per chunk", cell("dry/plain/evals", "DP.t-touch-hidden"), cell("dry/plain/evals", "DP.t")),
 ]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
@@ -200,8 +205,7 @@ def main() -> None:
     write("takeover", rows, TAKEOVER_COMMIT, TAKEOVER_COMMAND, TAKEOVER_NOTE, 2, ZEN5)
     rows = [contact_row(*r) for r in BASELINE_REPORTS]
     write("baselines", rows, TAKEOVER_COMMIT, BASELINE_COMMAND, BASELINE_NOTE, 2, ZEN5)
-    if (HERE / cell("dry/evals", "DECO")).is_file():
-        write("dry", [contact_row(*r) for r in DRY_REPORTS if (HERE / r[2]).is_file()], DRY_COMMIT, DRY_COMMAND, DRY_NOTE, 2, ZEN5)
+    write("dry", [contact_row(*r) for r in DRY_REPORTS], DRY_COMMIT, DRY_COMMAND, DRY_NOTE, 2, ZEN5)
 
 
 CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE
@@ -338,6 +342,28 @@ BASELINE_NOTE = (
     "old break rule': DP evaluated at 493a149, when only a seat force above 8 N for two control steps in a "
     "row broke the pins; every other row under ba13e59's rule (or with outcomes it leaves unchanged: DECO.p, "
     "as the takeover table's note). Columns as in the contact table. Reports in results/pad-levels/takeover/."
+)
+DRY_COMMIT = "1ba660e"  # dry friction and the expert's one-frame rule: the task and expert of every row
+DRY_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
+    "--out runs/dry --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 DP DP.t --contact-weight 4 "
+    "--eval-episodes 100 [--touch-hidden DECO.p DECO.p@1 DECO.p@2 DP.t], one --cells pattern per process "
+    "(train:DECO, which records the demonstrations first, then two lanes); the value-resolving rows the same "
+    "recipe in runs/dry2 (runs/dry's record and DECO cells copied in, its demonstrations and DECO linked) with "
+    "sim-small-p given tactile_value_scale=1000 and tactile_region_embedding=True; then python "
+    "results/pad-levels/table.py"
+)
+DRY_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000), with the task and expert of "
+    "1ba660e: the bore's friction is dry (0.5-1.0 N at every sliding speed) and the expert stops on one frame "
+    "above SEAT_LEVEL (2 N). The contact-oversampling recipe: 40 demonstrations (3,977 frames), contact weight "
+    "4, 2000 steps each at batch 16. DECO trained with 2 torch threads (31 min of CPU), each adapter with 1 "
+    "(12-13 min), DP and DP.t as the baselines table's; DECO.p@1 and @2: the adapter trained again on the same "
+    "base with training seeds 1 and 2. 'value-resolving taxel tokens': the adapter's taxel features multiplied "
+    "by 1000 before their sinusoid (tactile_value_scale; the paper's 1 leaves the tokens of a sliding and a "
+    "seated palm under 1% apart) and a learned embedding per region, trained on the same base. Every run at "
+    "1ba660e but the value-resolving adapter, at c70be5c (which adds tactile_value_scale) with sim-small-p "
+    "edited as above (uncommitted). Columns as in the contact table. Reports in results/pad-levels/dry/."
 )
 
 if __name__ == "__main__":

@@ -7,7 +7,10 @@ per bin of what the right pads read at that step. A policy that reads touch plan
 pads read the seat (above SEAT_LEVEL) than when it is shown none; one that does not, plans alike.
 
     python results/pad-levels/dry/touch_effect.py RUN/runs/DECO/checkpoints/step_0002000 RUN/runs/DECO.p/adapter \
-        --episodes 10 --json out.json
+        --episodes 10 --json out.json [--driver expert]
+
+With `--driver expert` the scripted expert moves the hand and the adapter is asked for a chunk at every step
+of its path: on the demonstrations' own states (unseen seeds), does touch change what the adapter plans?
 
 Columns per bin: chunks, the median and 90th percentile of the largest difference in a right-arm joint
 target over the executed actions (rad), how many chunks with touch / with none command the thumb's
@@ -28,6 +31,7 @@ from deco.constants import OBS_TACTILE, RIGHT_ARM_SLICE, RIGHT_HAND_SLICE
 from deco.observation import declared_keys, select_keys
 from deco.runtime import PolicyRuntime, check_actions
 from deco.sim.env import DecoSimEnv
+from deco.sim.experts import make_expert
 from deco.sim.experts.base import hand_force
 from deco.sim.ik import ArmIK
 from deco.sim.tasks.plug_insert import SEAT_LEVEL
@@ -49,6 +53,13 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=100_000)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument(
+        "--driver",
+        choices=("policy", "expert"),
+        default="policy",
+        help="who moves the hand: the adapter (its chunks, 4 actions each) or the scripted expert, with the "
+        "adapter asked for a chunk at every step of the expert's path (the demonstrations' states, on unseen seeds)",
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
     rt = PolicyRuntime.from_checkpoint(args.checkpoint, args.adapter, n_action_steps=4, seed=0)
@@ -63,10 +74,13 @@ def main() -> None:
         for k in range(args.episodes):
             obs, info = env.reset(seed=args.seed + k)
             rt.reset()
+            expert = make_expert(env) if args.driver == "expert" else None
+            if expert is not None:
+                expert.reset()
             done = False
             while not done:
                 chunk = None
-                if rt.needs_chunk():
+                if expert is not None or rt.needs_chunk():
                     shown = select_keys(obs, keep)
                     batch = rt.observe(shown)
                     hidden = {
@@ -88,7 +102,7 @@ def main() -> None:
                             float(palm_z(a)[-1] - palm_z(a)[0]),
                         )
                     )
-                action = rt.take_action(chunk)
+                action = expert.select_action(obs) if expert is not None else rt.take_action(chunk)
                 obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float64))
                 done = terminated or truncated
             print(
