@@ -197,7 +197,7 @@ def test_lid_stop_is_sprung_so_touch_has_time_to_stop_the_press():
 
 def test_plug_breaks_when_pushed_past_its_seat():
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.038})
+    deep = make_expert(env, blind={"push_depth": 0.038, "blow": 0.0})
     env.reset(seed=3)
     assert env.task.seat_depth < 0.026
     info = _rollout(env, deep, seed=3)
@@ -238,7 +238,7 @@ def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
     seat and the break lie several control steps of the expert's push, time for a policy that executes a
     few actions of each chunk to feel the seat and stop."""
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.038})
+    deep = make_expert(env, blind={"push_depth": 0.038, "blow": 0.0})
     obs, _ = env.reset(seed=3)
     deep.reset()
     seat, steps = env.task.seat_depth, []
@@ -288,7 +288,7 @@ def test_measures_record_how_deep_the_hand_pushed_beside_what_the_reset_drew():
         assert 0 < m["peak_seat_force"] == env.task.peak_force < BREAK_FORCE
         # one push, the palm on the cap from the first touch to the release
         assert m["touchdowns"] == 1 and m["pressed_steps"] > 20
-    blind = make_expert(env, blind={"push_depth": 0.010})
+    blind = make_expert(env, blind={"push_depth": 0.010, "blow": 0.0})
     deep = []
     for seed in (4, 7):  # seats 25.5 and 21.1 mm deep: the blind push stops short of both
         deep.append(_rollout(env, blind, seed)["measures"]["deepest_travel"])
@@ -375,14 +375,22 @@ def test_blind_experts_never_see_the_taxels():
 
 def test_blind_sweep_tries_every_combination_on_its_own_seeds():
     assert blind_candidates("pick_place") == [{}]
-    grid = EXPERTS["plug_insert"].blind_grid["push_depth"]
-    assert [c["push_depth"] for c in blind_candidates("plug_insert")] == list(grid)
+    grid = EXPERTS["plug_insert"].blind_grid
+    depths, blows = grid["push_depth"], grid["blow"]
+    assert [(c["push_depth"], c["blow"]) for c in blind_candidates("plug_insert")] == [
+        (d, b) for d in depths for b in blows
+    ]
     sweep = sweep_blind("plug_insert", episodes=1)
-    assert sweep.seed == SWEEP_SEED and len(sweep.rows) == len(grid)
+    assert sweep.seed == SWEEP_SEED and len(sweep.rows) == len(depths) * len(blows)
     best = max(ok for _, ok in sweep.rows)
     assert sweep.best == next(p for p, ok in sweep.rows if ok == best)
     assert "<- best" in sweep.table()
     assert run_blind("plug_insert", sweep.best, [SWEEP_SEED]) == best
+    # a hammer blow seats plugs without touch (the sprung seat stops it near it), as a slow push of that depth does not
+    seeds = list(range(SWEEP_SEED, SWEEP_SEED + 6))
+    assert run_blind("plug_insert", {"push_depth": 0.032, "blow": 1.0}, seeds) > run_blind(
+        "plug_insert", {"push_depth": 0.032, "blow": 0.0}, seeds
+    )
 
 
 def test_expert_action_layout():

@@ -37,6 +37,9 @@ class PlugInsertExpert(ScriptedExpert):
         # below the approach point, which is APPROACH_CLEARANCE above the first touch: 4 mm .. 38 mm in 2 mm
         # steps (the seats lie 4 .. 26 mm below the first touch)
         "push_depth": tuple(round(0.004 + 0.002 * i, 3) for i in range(18)),
+        # 1: the whole push in one control step and straight back up (a hammer blow, which the sprung seat
+        # stops near it: what a diffusion policy found); 0: at the pushing speed
+        "blow": (0.0, 1.0),
     }
 
     def script(self) -> Iterator[np.ndarray]:
@@ -52,8 +55,12 @@ class PlugInsertExpert(ScriptedExpert):
         else:
             goal = pos.copy()
             goal[2] -= self.blind["push_depth"]
-            steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
-            yield from self.move(steps, right=(goal, PALM_DOWN))
+            if self.blind["blow"]:
+                yield from self.move(1, right=(goal, PALM_DOWN))
+                yield from self.move(1, right=(touch, PALM_DOWN))
+            else:
+                steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
+                yield from self.move(steps, right=(goal, PALM_DOWN))
         yield from self._let_go(above)
 
     def resume(self) -> Iterator[np.ndarray]:
