@@ -98,7 +98,8 @@ BASELINE_REPORTS = [
 ]  # fmt: skip
 DRY_REPORTS = [
     ("touch expert, dry friction", "scripted", "dry/experts/expert/eval_info.json", None),
-    ("blind expert, dry friction", "scripted", "dry/experts/blind/eval_info.json", None),
+    ("blind expert, dry friction, slow push only", "scripted", "dry/experts/blind/eval_info.json", None),
+    ("blind expert, dry friction, with the hammer blow", "scripted", "dry/experts/blind-blow/eval_info.json", None),
     *replicate_rows("dry/plain/evals"),
     ("DECO.p, value-resolving taxel tokens", "4 actions per chunk", cell("dry/fine/evals", "DECO.p"), cell("dry/plain/evals", "DECO")),
     ("DECO.p, value-resolving taxel tokens, touch hidden", "4 actions per chunk", cell("dry/fine/evals", "DECO.p-touch-hidden"), cell("dry/fine/evals", "DECO.p")),
@@ -361,7 +362,8 @@ DRY_NOTE = (
     "(12-13 min), DP and DP.t as the baselines table's; DECO.p@1 and @2: the adapter trained again on the same "
     "base with training seeds 1 and 2. 'value-resolving taxel tokens': the adapter's taxel features multiplied "
     "by 1000 before their sinusoid (tactile_value_scale; the paper's 1 leaves the tokens of a sliding and a "
-    "seated palm under 1% apart) and a learned embedding per region, trained on the same base. Every run at "
+    "seated palm under 1% apart) and a learned embedding per region, trained on the same base. The blind expert with the hammer blow (its sweep also tries each depth "
+    "as one control step's push and straight back up) at 31c6580. Every other run at "
     "1ba660e but the value-resolving adapter, at c70be5c (which adds tactile_value_scale) with sim-small-p "
     "edited as above (uncommitted). Columns as in the contact table. Reports in results/pad-levels/dry/."
 )
