@@ -9,7 +9,7 @@ the palm's target goes down SPEED mm per control step, and the stop is decided o
 steps, pushing on in between (a policy that executes EVERY actions of each chunk acts on what it feels only
 when it replans). Two stop rules:
 
-- `pads`: the expert's rule, on the taxels it reads at the decision steps: one frame reads more than
+- `pads`: the expert's rule (`PlugInsertExpert.on_seat`) at the decision steps: one frame reads more than
   SEAT_LEVEL;
 - `seat`: an oracle that reads the simulator's seat spring, stopping at the first decision step whose seat
   force is above zero: the best any touch sensor could tell, so its rates bound what a policy moving at
@@ -36,9 +36,9 @@ import numpy as np
 
 from deco.bench.learning import code_version
 from deco.eval.rollout import run_episodes
-from deco.sim.experts.base import PALM_DOWN, SimHandle, hand_force
+from deco.sim.experts.base import PALM_DOWN, SimHandle
 from deco.sim.experts.plug_insert import MAX_PUSH, PlugInsertExpert
-from deco.sim.tasks.plug_insert import SEAT_LEVEL, PlugInsert
+from deco.sim.tasks.plug_insert import PlugInsert
 
 SEED = 300_000
 RULES = ("pads", "seat")
@@ -55,11 +55,11 @@ class PacedPush(PlugInsertExpert):
         super().__init__(env)
         self.speed, self.every, self.rule = speed, every, rule
 
-    def _on_seat(self) -> bool:
+    def on_seat(self) -> bool:
         if self.rule == "seat":
             task: PlugInsert = self.env.task
             return task.seat_force(self.env.data) > 0.0
-        return hand_force(self.obs, "right") > SEAT_LEVEL
+        return super().on_seat()
 
     def _push_by_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
         start, k = pos[2], 0
@@ -67,7 +67,7 @@ class PacedPush(PlugInsertExpert):
             pos[2] -= self.speed
             yield from self.move(1, right=(pos, PALM_DOWN))
             k += 1
-            if k % self.every == 0 and self._on_seat():
+            if k % self.every == 0 and self.on_seat():
                 pos[2] += 2 * self.speed
                 yield from self.move(2, right=(pos, PALM_DOWN))
                 return

@@ -56,15 +56,36 @@ REPORTS = [
 ]  # fmt: skip
 
 
-def replicate_rows(folder: str, suffix: str = "", names: tuple[str, ...] = ("DECO.p", "DECO.p@1", "DECO.p@2")) -> list[tuple]:
+def replicate_rows(
+    folder: str, suffix: str = "", names: tuple[str, ...] = ("DECO.p", "DECO.p@1", "DECO.p@2")
+) -> list[tuple]:
     """DECO, then each adapter in `names` beside its touch-hidden evaluation, of one run's folder."""
     rows = [(f"DECO{suffix}", "4 actions per chunk", cell(folder, "DECO"), None)]
     for name in names:
         rows.append((f"{name}{suffix}", "4 actions per chunk", cell(folder, name), cell(folder, "DECO")))
         rows.append(
-            (f"{name}{suffix}, touch hidden", "4 actions per chunk", cell(folder, f"{name}-touch-hidden"), cell(folder, name))
+            (
+                f"{name}{suffix}, touch hidden",
+                "4 actions per chunk",
+                cell(folder, f"{name}-touch-hidden"),
+                cell(folder, name),
+            )
         )
     return rows
+
+
+def dp_rows(folder: str) -> list[tuple]:
+    """DP against DECO, DP.t against DP, and DP.t with touch hidden, of one run's folder."""
+    return [
+        ("DP", "4 actions per chunk", cell(folder, "DP"), cell(folder, "DECO")),
+        ("DP.t", "4 actions per chunk", cell(folder, "DP.t"), cell(folder, "DP")),
+        (
+            "DP.t, touch hidden",
+            "4 actions per chunk",
+            cell(folder, "DP.t-touch-hidden"),
+            cell(folder, "DP.t"),
+        ),
+    ]
 
 
 HOLD_REPORTS = [
@@ -89,9 +110,7 @@ BASELINE_REPORTS = [
     ("DECO", "4 actions per chunk", cell("takeover/plain/evals", "DECO"), None),
     ("DECO.p", "4 actions per chunk", cell("takeover/plain/evals", "DECO.p"), cell("takeover/plain/evals", "DECO")),
     ("DP, the old break rule", "4 actions per chunk", cell("takeover/oldrule/cw4b/evals", "DP"), None),
-    ("DP", "4 actions per chunk", cell("takeover/plain/evals", "DP"), cell("takeover/plain/evals", "DECO")),
-    ("DP.t", "4 actions per chunk", cell("takeover/plain/evals", "DP.t"), cell("takeover/plain/evals", "DP")),
-    ("DP.t, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DP.t-touch-hidden"), cell("takeover/plain/evals", "DP.t")),
+    *dp_rows("takeover/plain/evals"),
     ("ACT", "4 actions per chunk", cell("takeover/plain/evals", "ACT"), cell("takeover/plain/evals", "DECO")),
     ("DECO.ds", "4 actions per chunk", cell("takeover/plain/evals", "DECO.ds"), cell("takeover/plain/evals", "DECO")),
     ("DECO.ds, touch hidden", "4 actions per chunk", cell("takeover/plain/evals", "DECO.ds-touch-hidden"), cell("takeover/plain/evals", "DECO.ds")),
@@ -103,9 +122,7 @@ DRY_REPORTS = [
     *replicate_rows("dry/plain/evals"),
     ("DECO.p, value-resolving taxel tokens", "4 actions per chunk", cell("dry/fine/evals", "DECO.p"), cell("dry/plain/evals", "DECO")),
     ("DECO.p, value-resolving taxel tokens, touch hidden", "4 actions per chunk", cell("dry/fine/evals", "DECO.p-touch-hidden"), cell("dry/fine/evals", "DECO.p")),
-    ("DP", "4 actions per chunk", cell("dry/plain/evals", "DP"), cell("dry/plain/evals", "DECO")),
-    ("DP.t", "4 actions per chunk", cell("dry/plain/evals", "DP.t"), cell("dry/plain/evals", "DP")),
-    ("DP.t, touch hidden", "4 actions per chunk", cell("dry/plain/evals", "DP.t-touch-hidden"), cell("dry/plain/evals", "DP.t")),
+    *dp_rows("dry/plain/evals"),
 ]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
@@ -143,7 +160,15 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
     if paired_with:
         other = {e["seed"]: e["success"] for e in episodes(paired_with)}
         p = paired_outcomes({e["seed"]: e["success"] for e in eps}, other)
-        every = REPORTS + HOLD_REPORTS + THUMB_REPORTS + NOISE_REPORTS + TAKEOVER_REPORTS + BASELINE_REPORTS + DRY_REPORTS
+        every = (
+            REPORTS
+            + HOLD_REPORTS
+            + THUMB_REPORTS
+            + NOISE_REPORTS
+            + TAKEOVER_REPORTS
+            + BASELINE_REPORTS
+            + DRY_REPORTS
+        )
         base = next(r[0] + ", " + r[1] for r in every if r[2] == paired_with)
         row["paired"] = f"against {base}: {p['only_a']} / {p['only_b']}, p = {p['p_mcnemar']:.2g}"
     return row
@@ -308,7 +333,9 @@ NOISE_NOTE = (
     "adapter trained again on the same base with training seeds 1 and 2. Columns as in the contact table. "
     "Reports in results/pad-levels/noise/."
 )
-TAKEOVER_COMMIT = "ba13e59"  # the break rule of every row (IMPACT_FORCE); earlier evaluations re-scored, see the note
+TAKEOVER_COMMIT = (
+    "ba13e59"  # the break rule of every row (IMPACT_FORCE); earlier evaluations re-scored, see the note
+)
 TAKEOVER_COMMAND = (
     "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
     "--out runs/tk1 --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 --contact-weight 4 "

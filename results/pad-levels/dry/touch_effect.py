@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from deco.constants import OBS_TACTILE, RIGHT_ARM_SLICE, RIGHT_HAND_SLICE
+from deco.constants import RIGHT_ARM_SLICE, RIGHT_HAND_SLICE
 from deco.observation import declared_keys, select_keys
 from deco.runtime import PolicyRuntime, check_actions
 from deco.sim.env import DecoSimEnv
@@ -63,6 +63,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     rt = PolicyRuntime.from_checkpoint(args.checkpoint, args.adapter, n_action_steps=4, seed=0)
+    untouched = PolicyRuntime(rt.net, n_action_steps=4, hide_touch=True)  # the same network, every taxel zero
     keep = declared_keys(rt)
     rows: dict[str, list] = {name: [] for name, *_ in BINS}
     with DecoSimEnv("plug_insert", image_size=(96, 128)) as env:
@@ -83,14 +84,12 @@ def main() -> None:
                 if expert is not None or rt.needs_chunk():
                     shown = select_keys(obs, keep)
                     batch = rt.observe(shown)
-                    hidden = {
-                        key: torch.zeros_like(v) if key.startswith(OBS_TACTILE) else v
-                        for key, v in batch.items()
-                    }
+                    hidden = untouched.to_batch(shown)
                     noise = rt.draw_noise()[None]
                     chunk = check_actions(rt.predict_batch([batch], noise)[0])
                     blind = rt.predict_batch([hidden], noise)[0]
                     a, b = chunk[: rt.n_action_steps], blind[: rt.n_action_steps]
+                    za, zb = palm_z(a), palm_z(b)
                     force = hand_force(obs, "right")
                     name = next(n for n, lo, hi in BINS if lo <= force < hi)
                     rows[name].append(
@@ -98,8 +97,8 @@ def main() -> None:
                             float(np.abs(a[:, RIGHT_ARM_SLICE] - b[:, RIGHT_ARM_SLICE]).max()),
                             bool((a[:, THUMB] > RELEASE_THUMB).any()),
                             bool((b[:, THUMB] > RELEASE_THUMB).any()),
-                            float(palm_z(a)[-1] - palm_z(b)[-1]),
-                            float(palm_z(a)[-1] - palm_z(a)[0]),
+                            float(za[-1] - zb[-1]),
+                            float(za[-1] - za[0]),
                         )
                     )
                 action = expert.select_action(obs) if expert is not None else rt.take_action(chunk)

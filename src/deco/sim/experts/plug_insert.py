@@ -89,12 +89,16 @@ class PlugInsertExpert(ScriptedExpert):
         yield from self.move(15, right=(above, PALM_DOWN), right_hand=HAND_OPEN)
         yield from self.hold(60)
 
+    def on_seat(self) -> bool:
+        """The stop rule: this frame's pads read more than SEAT_LEVEL."""
+        return hand_force(self.obs, "right") > SEAT_LEVEL
+
     def _push_by_touch(self, pos: np.ndarray) -> Iterator[np.ndarray]:
         start = pos[2]
         while start - pos[2] < MAX_PUSH:
             pos[2] -= self.push_step
             yield from self.move(1, right=(pos, PALM_DOWN))
-            if hand_force(self.obs, "right") > SEAT_LEVEL:
+            if self.on_seat():
                 pos[2] += 2 * self.push_step  # on the seat: ease off
                 yield from self.move(2, right=(pos, PALM_DOWN))
                 return
