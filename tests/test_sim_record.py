@@ -123,7 +123,7 @@ def test_the_expert_takes_over_from_a_policy_at_the_first_touch_and_only_its_fra
 
     env = DecoSimEnv("plug_insert", image_size=SIZE, render=True)
     # The "policy": a touch-blind push far past every seat, which breaks the pins on its own.
-    deep = make_expert(env, blind={"push_depth": 0.038, "blow": 0.0})
+    deep = make_expert(env, blind={"push_depth": 0.038, "push_step": 0.0004})
     alone = run_expert_episode(env, deep, seed=5)
     assert not alone.success
     first = next(i for i, obs in enumerate(alone.tactile_obs()) if touched(obs))
@@ -135,7 +135,7 @@ def test_the_expert_takes_over_from_a_policy_at_the_first_touch_and_only_its_fra
     assert np.abs(frames["action"][0][:26] - frames["state"][0][:26]).max() < 0.05
     # Later: from a push too shallow for this seat, after the hand began to let go and lifted, the expert
     # comes back down, pushes on by touch and seats it.
-    shallow = make_expert(env, blind={"push_depth": 0.006, "blow": 0.0})
+    shallow = make_expert(env, blind={"push_depth": 0.006, "push_step": 0.0004})
     alone = run_expert_episode(env, shallow, seed=3)
     first = next(i for i, obs in enumerate(alone.tactile_obs()) if touched(obs))
     assert not alone.success

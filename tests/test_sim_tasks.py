@@ -22,6 +22,7 @@ from deco.sim.tasks.plug_insert import (
     SEAT_DEPTH,
     SEAT_LEVEL,
     SEAT_STIFFNESS,
+    SLAM_SPEED,
     SOCKET_X,
     SOCKET_Y,
 )
@@ -197,7 +198,7 @@ def test_lid_stop_is_sprung_so_touch_has_time_to_stop_the_press():
 
 def test_plug_breaks_when_pushed_past_its_seat():
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.038, "blow": 0.0})
+    deep = make_expert(env, blind={"push_depth": 0.038, "push_step": 0.0004})
     env.reset(seed=3)
     assert env.task.seat_depth < 0.026
     info = _rollout(env, deep, seed=3)
@@ -208,7 +209,8 @@ def test_plug_breaks_when_pushed_past_its_seat():
 def test_a_blow_that_slams_the_plug_far_past_its_seat_breaks_the_pins_at_once():
     """Within one control step the palm is driven 3 cm down onto the cap: the plug ends the step more than
     IMPACT_FORCE's depth past its seat, and the pins break then, though the spring would push it back up
-    before a second step; a gentler blow (1.5 cm) that ends the step short of that breaks nothing."""
+    before a second step; a gentler blow (1.5 cm) ends the step short of that depth, and breaks the pins by
+    its speed alone."""
     from deco.sim.experts.base import ARM_SLICES, PALM_DOWN
     from deco.sim.record import touched
 
@@ -230,7 +232,30 @@ def test_a_blow_that_slams_the_plug_far_past_its_seat_breaks_the_pins_at_once():
             env.step(a)
         _, _, terminated, _, info = env.step(blow)
         assert (env.task.seat_force(env.data) > IMPACT_FORCE) == breaks
-        assert terminated == breaks and (info["failure"] == "broken") == breaks
+        # both drive the plug onto its seat faster than SLAM_SPEED (0.25 and 0.46 m/s), which breaks it too
+        assert info["measures"]["seat_speed"] > SLAM_SPEED
+        assert terminated and info["failure"] == "broken"
+
+
+def test_a_hammer_blow_breaks_the_pins_by_its_speed_where_a_fast_push_by_touch_does_not():
+    """The sprung seat stops a 36 mm blow near the seat, so the plug need not end the step far past it; but it
+    drives onto its seat faster than SLAM_SPEED and the pins break. The touch expert pushing at 5 mm per
+    control step, twelve times its own speed, meets the seat slower than that and seats the plug."""
+    env = DecoSimEnv("plug_insert", render=False)
+    blow = make_expert(env, blind={"push_depth": 0.036, "push_step": 1.0})
+    fast = make_expert(env)
+    fast.push_step = 0.005
+    slammed = 0
+    for seed in range(200, 206):
+        info = _rollout(env, blow, seed)
+        speed = info["measures"]["seat_speed"]
+        assert speed == env.task.seat_speed
+        if speed > SLAM_SPEED:
+            assert info["failure"] == "broken" and env.task.peak_force < IMPACT_FORCE
+            slammed += 1
+        info = _rollout(env, fast, seed)
+        assert info["success"] and 0.1 < info["measures"]["seat_speed"] < SLAM_SPEED
+    assert slammed >= 3
 
 
 def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
@@ -238,7 +263,7 @@ def test_plug_seat_is_sprung_so_touch_has_time_to_stop_the_push():
     seat and the break lie several control steps of the expert's push, time for a policy that executes a
     few actions of each chunk to feel the seat and stop."""
     env = DecoSimEnv("plug_insert", render=False)
-    deep = make_expert(env, blind={"push_depth": 0.038, "blow": 0.0})
+    deep = make_expert(env, blind={"push_depth": 0.038, "push_step": 0.0004})
     obs, _ = env.reset(seed=3)
     deep.reset()
     seat, steps = env.task.seat_depth, []
@@ -288,13 +313,19 @@ def test_measures_record_how_deep_the_hand_pushed_beside_what_the_reset_drew():
         assert 0 < m["peak_seat_force"] == env.task.peak_force < BREAK_FORCE
         # one push, the palm on the cap from the first touch to the release
         assert m["touchdowns"] == 1 and m["pressed_steps"] > 20
-    blind = make_expert(env, blind={"push_depth": 0.010, "blow": 0.0})
+    blind = make_expert(env, blind={"push_depth": 0.010, "push_step": 0.0004})
     deep = []
     for seed in (4, 7):  # seats 25.5 and 21.1 mm deep: the blind push stops short of both
         deep.append(_rollout(env, blind, seed)["measures"]["deepest_travel"])
         assert deep[-1] < env.task.seat_depth - 0.005
     assert max(deep) - min(deep) < 0.001
-    zero = {"deepest_travel": 0.0, "peak_seat_force": 0.0, "touchdowns": 0.0, "pressed_steps": 0.0}
+    zero = {
+        "deepest_travel": 0.0,
+        "peak_seat_force": 0.0,
+        "seat_speed": 0.0,
+        "touchdowns": 0.0,
+        "pressed_steps": 0.0,
+    }
     assert env.reset(seed=3)[1]["measures"] == zero
 
     env = DecoSimEnv("lid_press", render=False)
@@ -376,21 +407,16 @@ def test_blind_experts_never_see_the_taxels():
 def test_blind_sweep_tries_every_combination_on_its_own_seeds():
     assert blind_candidates("pick_place") == [{}]
     grid = EXPERTS["plug_insert"].blind_grid
-    depths, blows = grid["push_depth"], grid["blow"]
-    assert [(c["push_depth"], c["blow"]) for c in blind_candidates("plug_insert")] == [
-        (d, b) for d in depths for b in blows
+    depths, speeds = grid["push_depth"], grid["push_step"]
+    assert [(c["push_depth"], c["push_step"]) for c in blind_candidates("plug_insert")] == [
+        (d, v) for d in depths for v in speeds
     ]
     sweep = sweep_blind("plug_insert", episodes=1)
-    assert sweep.seed == SWEEP_SEED and len(sweep.rows) == len(depths) * len(blows)
+    assert sweep.seed == SWEEP_SEED and len(sweep.rows) == len(depths) * len(speeds)
     best = max(ok for _, ok in sweep.rows)
     assert sweep.best == next(p for p, ok in sweep.rows if ok == best)
     assert "<- best" in sweep.table()
     assert run_blind("plug_insert", sweep.best, [SWEEP_SEED]) == best
-    # a hammer blow seats plugs without touch (the sprung seat stops it near it), as a slow push of that depth does not
-    seeds = list(range(SWEEP_SEED, SWEEP_SEED + 6))
-    assert run_blind("plug_insert", {"push_depth": 0.032, "blow": 1.0}, seeds) > run_blind(
-        "plug_insert", {"push_depth": 0.032, "blow": 0.0}, seeds
-    )
 
 
 def test_expert_action_layout():

@@ -174,6 +174,7 @@ class DecoSimEnv:
         palms = self._palm_positions()
         for _ in range(PHYSICS_STEPS_PER_CONTROL):
             mujoco.mj_step(m, d)
+            self.task.after_substep(m, d)
         self.task.after_step(m, d)
         self.steps += 1
         status = self.task.evaluate(m, d)

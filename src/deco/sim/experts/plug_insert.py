@@ -3,7 +3,8 @@
 With touch, the force while the plug slides is the bore's friction, at most 1 N at any speed; when one
 frame reads more than SEAT_LEVEL, the plug is pressing its sprung seat: the expert backs off a little,
 turns its thumb and lets go. It decides on one frame of touch, as a policy does. Blind, the push is a
-fixed depth below the approach point (`push_depth`, m): what a policy without touch can choose.
+fixed depth below the approach point (`push_depth`, m) at a fixed speed (`push_step`, m per control step; a
+blow in one step): what a policy without touch can choose.
 
 The cap's height is visible and the same in every episode, so the expert brings the palm quickly to a few
 millimetres above where the pads meet it (APPROACH_CLEARANCE) and only then goes on at the pushing speed:
@@ -37,9 +38,10 @@ class PlugInsertExpert(ScriptedExpert):
         # below the approach point, which is APPROACH_CLEARANCE above the first touch: 4 mm .. 38 mm in 2 mm
         # steps (the seats lie 4 .. 26 mm below the first touch)
         "push_depth": tuple(round(0.004 + 0.002 * i, 3) for i in range(18)),
-        # 1: the whole push in one control step and straight back up (a hammer blow, which the sprung seat
-        # stops near it: what a diffusion policy found); 0: at the pushing speed
-        "blow": (0.0, 1.0),
+        # m per control step: the expert's pushing speed, faster ones, and (1 m, more than any depth) the whole
+        # push in one control step and straight back up, a hammer blow (which the sprung seat stops near it,
+        # what a diffusion policy found; SLAM_SPEED breaks the pins of most)
+        "push_step": (PUSH_STEP, 0.002, 0.005, 1.0),
     }
 
     def script(self) -> Iterator[np.ndarray]:
@@ -55,11 +57,11 @@ class PlugInsertExpert(ScriptedExpert):
         else:
             goal = pos.copy()
             goal[2] -= self.blind["push_depth"]
-            if self.blind["blow"]:
+            steps = int(np.ceil(self.blind["push_depth"] / self.blind["push_step"]))
+            if steps <= 1:  # a blow
                 yield from self.move(1, right=(goal, PALM_DOWN))
                 yield from self.move(1, right=(touch, PALM_DOWN))
             else:
-                steps = max(2, int(np.ceil(self.blind["push_depth"] / PUSH_STEP)))
                 yield from self.move(steps, right=(goal, PALM_DOWN))
         yield from self._let_go(above)
 

@@ -27,7 +27,8 @@ class Task:
     """Base class of a task. Subclasses set the class attributes and override the hooks.
 
     The environment calls `bind` once after compiling the scene, `reset` at each episode start (after the
-    robot is at home), `after_step` after each control step's physics, then `evaluate`. A task knows
+    robot is at home), `after_substep` after each physics substep, `after_step` after each control step's
+    physics, then `evaluate`. A task knows
     nothing of policies: its scripted expert lives in `deco.sim.experts`, which imports the task.
     """
 
@@ -64,6 +65,10 @@ class Task:
         """What the episode has done so far to the mechanics `drawn` hides (the deepest push, the largest
         force...), by name: set beside what was drawn, whether a policy acted on what only touch tells."""
         return {}
+
+    def after_substep(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Task mechanics that must see every physics substep (how fast something struck), not only the
+        state a control step ends in."""
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Task mechanics that run once per control step (latches and the like)."""

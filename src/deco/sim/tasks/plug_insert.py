@@ -8,8 +8,9 @@ on moving down at the same speed, so neither the cameras nor the arm's joints se
 pads feel the force rise steadily above the sliding friction; that is the moment to stop. Pushed on past
 it until the seat takes more than BREAK_FORCE for a couple of control steps, the plug's pins break and the
 episode fails ("broken"); so do they at once when a blow drives the plug IMPACT_FORCE's depth past its seat
-within one control step (a slam that springs back before the next step is no gentler on the pins);
-stopped short, the plug is not seated.
+within one control step (a slam that springs back before the next step is no gentler on the pins), or
+whenever it moves down on its seat faster than SLAM_SPEED (a hammer blow, however shallow); stopped short,
+the plug is not seated.
 
 The bore's friction is dry friction, the same at every sliding speed: MuJoCo's `frictionloss` with its
 constraint made as stiff as the timestep allows (FRICTION_SOLREF), so the pads read the friction drawn per
@@ -70,6 +71,14 @@ BREAK_STEPS = 2
 # in a diffusion policy's evaluation at 493a149: 30 of its 75 successes were such blows, its palm meeting the
 # cap at 22 mm per control step in the median).
 IMPACT_FORCE = 12.0
+# m/s at which the plug may move down while on its seat (its spring compressed): faster, the pins meet their
+# contacts in a slam and break, however soon the plug springs back. About 6.7 mm per 30 Hz control step: the
+# touch expert's push meets the seat at 0.014 m/s, at 0.05-0.06 pushed at 1.6 mm per step and at most 0.18 at
+# 5 mm per step (and still stops in time); a 36 mm hammer blow strikes it at 0.31 in the median, up to 0.56
+# (measured on seeds 200-219 with the limit lifted). Without it a blow whose depth the sprung seat
+# stopped near the seat seated the plug without touch: the touch-blind expert's best (a 36 mm blow) and a
+# diffusion policy both reached 55 of 100 (at 31c6580).
+SLAM_SPEED = 0.2
 SEAT_TOLERANCE = 0.001  # the plug counts as seated within this distance of its seat
 PUSHED = 0.003  # the plug counts as pushed in past this travel
 RELEASE_CLEARANCE = 0.03
@@ -137,6 +146,7 @@ class PlugInsert(Task):
         self.broken = False
         self.peak_force = 0.0
         self.deepest = 0.0
+        self.seat_speed = 0.0
         self._over = 0
         self.touchdowns = 0
         self.pressed_steps = 0
@@ -166,9 +176,14 @@ class PlugInsert(Task):
         return {
             "deepest_travel": self.deepest,
             "peak_seat_force": self.peak_force,
+            "seat_speed": self.seat_speed,
             "touchdowns": float(self.touchdowns),
             "pressed_steps": float(self.pressed_steps),
         }
+
+    def after_substep(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        if self.travel(data) >= self.seat_depth:  # on the seat: how fast the plug drives into it
+            self.seat_speed = max(self.seat_speed, float(-data.qvel[self.dadr]))
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         if self.broken:
@@ -186,7 +201,7 @@ class PlugInsert(Task):
         force = self.seat_force(data)
         self.peak_force = max(self.peak_force, force)
         self._over = self._over + 1 if force > BREAK_FORCE else 0
-        if self._over >= BREAK_STEPS or force > IMPACT_FORCE:
+        if self._over >= BREAK_STEPS or force > IMPACT_FORCE or self.seat_speed > SLAM_SPEED:
             self.broken = True
             return
         if not self.seated and self.travel(data) > self.seat_depth - SEAT_TOLERANCE:
