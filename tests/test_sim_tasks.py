@@ -239,12 +239,12 @@ def test_a_blow_that_slams_the_plug_far_past_its_seat_breaks_the_pins_at_once():
 
 def test_a_hammer_blow_breaks_the_pins_by_its_speed_where_a_fast_push_by_touch_does_not():
     """The sprung seat stops a 36 mm blow near the seat, so the plug need not end the step far past it; but it
-    drives onto its seat faster than SLAM_SPEED and the pins break. The touch expert pushing at 3 mm per
-    control step, seven times its own speed, meets the seat slower than that and seats the plug."""
+    drives onto its seat faster than SLAM_SPEED and the pins break. The touch expert pushing at 5 mm per
+    control step, twelve times its own speed, meets the seat slower than that and seats the plug."""
     env = DecoSimEnv("plug_insert", render=False)
     blow = make_expert(env, blind={"push_depth": 0.036, "push_step": 1.0})
     fast = make_expert(env)
-    fast.push_step = 0.003
+    fast.push_step = 0.005
     slammed = 0
     for seed in range(200, 206):
         info = _rollout(env, blow, seed)
@@ -254,7 +254,7 @@ def test_a_hammer_blow_breaks_the_pins_by_its_speed_where_a_fast_push_by_touch_d
             assert info["failure"] == "broken" and env.task.peak_force < IMPACT_FORCE
             slammed += 1
         info = _rollout(env, fast, seed)
-        assert info["success"] and 0.05 < info["measures"]["seat_speed"] < SLAM_SPEED
+        assert info["success"] and 0.1 < info["measures"]["seat_speed"] < SLAM_SPEED
     assert slammed >= 3
 
 

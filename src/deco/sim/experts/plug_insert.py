@@ -1,8 +1,8 @@
 """The `plug_insert` expert: push the plug down in small steps, stop when the pads feel it seat.
 
 With touch, the force while the plug slides is the bore's friction, at most 1 N at any speed; when one
-frame reads more than SEAT_LEVEL, the plug is pressing its sprung seat: the expert presses it home for a
-moment (SEAT_HOLD), backs off a little, turns its thumb and lets go. It decides on one frame of touch, as a policy does. Blind, the push is a
+frame reads more than SEAT_LEVEL, the plug is pressing its sprung seat: the expert backs off a little,
+turns its thumb and lets go. It decides on one frame of touch, as a policy does. Blind, the push is a
 fixed depth below the approach point (`push_depth`, m) at a fixed speed (`push_step`, m per control step; a
 blow in one step): what a policy without touch can choose.
 
@@ -28,14 +28,6 @@ MAX_PUSH = 0.05  # m below the approach point at most
 FIRST_TOUCH = -0.002
 APPROACH_CLEARANCE = 0.004  # m above the first touch where the quick approach ends
 RESUME_SPEED = 0.002  # m per control step, about, of a resumed approach from above the cap
-# After the pads first read the seat the expert holds the plug pressed on it for SEAT_HOLD control steps (the
-# pads read 2.2 N in the median at first and 1.8 at the end, at least 1.6: above the sliding friction), then
-# eases off and lets go. So the release comes SEAT_HOLD steps or more after the first frame that shows the seat, more
-# than a chunk's 4 executed actions: no frame that reads the plug sliding is followed within its executed
-# actions by a release (without the hold the 3 frames before the seat were, and they read the same as every
-# sliding frame, so a policy that imitated chunks let go at random while the plug slid; the DECO policies at
-# 1ba660e stopped short of the seat in every one of their 54-63 timeouts, touching down 4-5 times).
-SEAT_HOLD = 6
 THUMB_TURNING = HAND_FLAT + 0.2 * (HAND_OPEN - HAND_FLAT)  # the first 0.24 rad of the thumb's turn to open
 
 
@@ -108,8 +100,7 @@ class PlugInsertExpert(ScriptedExpert):
         while start - pos[2] < MAX_PUSH:
             pos[2] -= self.push_step
             yield from self.move(1, right=(pos, PALM_DOWN))
-            if self.on_seat():  # hold it on its seat, then ease off
-                yield from self.hold(SEAT_HOLD)
-                pos[2] += 2 * self.push_step
+            if self.on_seat():
+                pos[2] += 2 * self.push_step  # on the seat: ease off
                 yield from self.move(2, right=(pos, PALM_DOWN))
                 return
