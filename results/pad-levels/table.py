@@ -9,6 +9,10 @@ go (tried at 5ee3170, reverted) and turned its thumb over 12 steps (tried at 742
     python benchmarks/readme_tables.py contact results/pad-levels/contact.readme.json
     python benchmarks/readme_tables.py hold results/pad-levels/hold.readme.json
     python benchmarks/readme_tables.py thumb results/pad-levels/thumb.readme.json
+    python benchmarks/readme_tables.py slam results/pad-levels/slam.readme.json
+
+`slam`: runs/dry's policies evaluated again once a plug driven onto its seat too fast breaks (eca17b1), with
+ACT beside them, and the runs whose expert held the seated plug for 6 steps (tried at e92bcbb, reverted).
 """
 
 from __future__ import annotations
@@ -124,6 +128,17 @@ DRY_REPORTS = [
     ("DECO.p, value-resolving taxel tokens, touch hidden", "4 actions per chunk", cell("dry/fine/evals", "DECO.p-touch-hidden"), cell("dry/fine/evals", "DECO.p")),
     *dp_rows("dry/plain/evals"),
 ]  # fmt: skip
+SLAM_REPORTS = [
+    ("touch expert, slam rule", "scripted", "slam/experts/expert/eval_info.json", None),
+    ("blind expert, slam rule, 4 push speeds or a blow", "scripted", "slam/experts/blind/eval_info.json", None),
+    *replicate_rows("slam/plain/evals", ", slam rule"),
+    *dp_rows("slam/plain/evals"),
+    ("ACT", "4 actions per chunk", cell("slam/plain/evals", "ACT"), cell("slam/plain/evals", "DECO")),
+]  # fmt: skip
+SEATHOLD_REPORTS = [
+    ("touch expert, seat hold", "scripted", "slam/hold/experts/expert/eval_info.json", None),
+    *replicate_rows("slam/hold/evals", ", seat hold"),
+]  # fmt: skip
 NOISE_REPORTS = [
     ("touch expert", "scripted", "noise/experts/expert/eval_info.json", None),
     ("blind expert", "scripted", "noise/experts/blind/eval_info.json", None),
@@ -168,6 +183,8 @@ def contact_row(label: str, execution: str, path: str, paired_with: str | None) 
             + TAKEOVER_REPORTS
             + BASELINE_REPORTS
             + DRY_REPORTS
+            + SLAM_REPORTS
+            + SEATHOLD_REPORTS
         )
         base = next(r[0] + ", " + r[1] for r in every if r[2] == paired_with)
         row["paired"] = f"against {base}: {p['only_a']} / {p['only_b']}, p = {p['p_mcnemar']:.2g}"
@@ -232,6 +249,8 @@ def main() -> None:
     rows = [contact_row(*r) for r in BASELINE_REPORTS]
     write("baselines", rows, TAKEOVER_COMMIT, BASELINE_COMMAND, BASELINE_NOTE, 2, ZEN5)
     write("dry", [contact_row(*r) for r in DRY_REPORTS], DRY_COMMIT, DRY_COMMAND, DRY_NOTE, 2, ZEN5)
+    rows = [contact_row(*r) for r in SLAM_REPORTS + SEATHOLD_REPORTS]
+    write("slam", rows, SLAM_COMMIT, SLAM_COMMAND, SLAM_NOTE, 2, SLAM_MACHINE)
 
 
 CONTACT_COMMIT = "9caf6bea2e4b"  # the measures' commit; later reports name theirs in CONTACT_NOTE
@@ -393,6 +412,31 @@ DRY_NOTE = (
     "as one control step's push and straight back up) at 31c6580. Every other run at "
     "1ba660e but the value-resolving adapter, at c70be5c (which adds tactile_value_scale) with sim-small-p "
     "edited as above (uncommitted). Columns as in the contact table. Reports in results/pad-levels/dry/."
+)
+SLAM_COMMIT = "eca17b1"  # SLAM_SPEED and the blind sweep's speeds: the task of every row
+SLAM_COMMAND = (
+    "deco sim expert --task plug_insert [--blind] --episodes 100 --seed 100000 --out DIR; deco bench learning "
+    "--out runs/slam --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 DP DP.t ACT --contact-weight 4 "
+    "--eval-episodes 100 --touch-hidden DECO.p DECO.p@1 DECO.p@2 DP.t (runs/dry's record and train cells copied "
+    "in, its demonstrations and checkpoints linked; ACT trained there); the seat-hold rows deco bench learning "
+    "--out runs/hold --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 --contact-weight 4 "
+    "--eval-episodes 100 at e92bcbb, one --cells pattern per process (train:DECO, which records the "
+    "demonstrations first, then two lanes); then python results/pad-levels/table.py"
+)
+SLAM_MACHINE = (
+    "2-core VM (AMD EPYC, Zen 5, AVX-512); every training and evaluation with 1 torch thread, two or three "
+    "at a time"
+)
+SLAM_NOTE = (
+    "plug_insert, the learning benchmark's 100 evaluation seeds (from 100,000), with the pins breaking when the "
+    "plug moves down on its seat faster than SLAM_SPEED (0.2 m/s; eca17b1) besides the earlier rules. Rows "
+    "'slam rule': runs/dry's demonstrations (40, 3,977 frames) and trained policies (the dry table's recipe), "
+    "evaluated again at eca17b1, nothing retrained; ACT (sim-small-act) trained on the same demonstrations, "
+    "2000 steps at batch 16 with contact weight 4, at d4c4951. The touch expert at d4c4951, the blind expert at "
+    "e92bcbb (the same blind script). Rows 'seat hold': the expert of e92bcbb, which holds the plug on its seat "
+    "for 6 control steps before it eases off and lets go (reverted by d4c4951), 40 new demonstrations (4,193 "
+    "frames), DECO and three adapters on it trained as in the dry table, DECO with 1 torch thread beside two "
+    "other jobs (22 min). Columns as in the contact table. Reports in results/pad-levels/slam/."
 )
 
 if __name__ == "__main__":
