@@ -134,6 +134,8 @@ SLAM_REPORTS = [
     *replicate_rows("slam/plain/evals", ", slam rule"),
     *dp_rows("slam/plain/evals"),
     ("ACT", "4 actions per chunk", cell("slam/plain/evals", "ACT"), cell("slam/plain/evals", "DECO")),
+    ("DECO.p, 8000 steps", "4 actions per chunk", cell("slam/long8k/evals", "DECO.p"), cell("slam/plain/evals", "DECO")),
+    ("DECO.p, 8000 steps, touch hidden", "4 actions per chunk", cell("slam/long8k/evals", "DECO.p-touch-hidden"), cell("slam/long8k/evals", "DECO.p")),
 ]  # fmt: skip
 SEATHOLD_REPORTS = [
     ("touch expert, seat hold", "scripted", "slam/hold/experts/expert/eval_info.json", None),
@@ -421,7 +423,9 @@ SLAM_COMMAND = (
     "in, its demonstrations and checkpoints linked; ACT trained there); the seat-hold rows deco bench learning "
     "--out runs/hold --tasks plug_insert --policies DECO DECO.p DECO.p@1 DECO.p@2 --contact-weight 4 "
     "--eval-episodes 100 at e92bcbb, one --cells pattern per process (train:DECO, which records the "
-    "demonstrations first, then two lanes); then python results/pad-levels/table.py"
+    "demonstrations first, then two lanes); the 8000-step rows deco bench learning --out runs/long8k --tasks "
+    "plug_insert --policies DECO DECO.p --contact-weight 4 --eval-episodes 100 --steps 2000 --plugin-steps 8000 "
+    "(runs/dry's record and DECO cells copied in); then python results/pad-levels/table.py"
 )
 SLAM_MACHINE = (
     "2-core VM (AMD EPYC, Zen 5, AVX-512); every training and evaluation with 1 torch thread, two or three "
@@ -432,7 +436,10 @@ SLAM_NOTE = (
     "plug moves down on its seat faster than SLAM_SPEED (0.2 m/s; eca17b1) besides the earlier rules. Rows "
     "'slam rule': runs/dry's demonstrations (40, 3,977 frames) and trained policies (the dry table's recipe), "
     "evaluated again at eca17b1, nothing retrained; ACT (sim-small-act) trained on the same demonstrations, "
-    "2000 steps at batch 16 with contact weight 4, at d4c4951. The touch expert at d4c4951, the blind expert at "
+    "2000 steps at batch 16 with contact weight 4, at d4c4951. 'DECO.p, 8000 steps': the adapter trained 8000 "
+    "steps on the same base (--plugin-steps 8000, the learning rate's schedule over 8000; 2000 steps at "
+    "17aa539, resumed at d4c4951; held-out loss 0.01119 against the 2000-step adapter's 0.01468), evaluated at "
+    "d4c4951. The touch expert at d4c4951, the blind expert at "
     "e92bcbb (the same blind script). Rows 'seat hold': the expert of e92bcbb, which holds the plug on its seat "
     "for 6 control steps before it eases off and lets go (reverted by d4c4951), 40 new demonstrations (4,193 "
     "frames), DECO and three adapters on it trained as in the dry table, DECO with 1 torch thread beside two "
