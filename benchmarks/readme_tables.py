@@ -1,10 +1,12 @@
-"""Rewrite a results table in README.md from a run's JSON, with the commit the numbers came from.
+"""Rewrite a results table in README.md or docs/*.md from a run's JSON, with the commit the numbers came from.
 
-    python benchmarks/readme_tables.py NAME RUN.json                # rewrite the block NAME in README.md
-    python benchmarks/readme_tables.py NAME RUN.json --check        # exit 1 if README.md is not up to date
+    python benchmarks/readme_tables.py NAME RUN.json                # rewrite the block NAME where it is
+    python benchmarks/readme_tables.py NAME RUN.json --check        # exit 1 if the block is not up to date
     python benchmarks/readme_tables.py NAME RUN.json --readme OTHER.md
 
-The README holds one block per table, between two marker lines; everything between them is replaced:
+Without --readme the block is looked for in README.md and in docs/*.md (the learning benchmark's logbook,
+docs/experiments.md, holds the tables of earlier runs); it must be in exactly one of them. A document holds
+one block per table, between two marker lines; everything between them is replaced:
 
     <!-- results:NAME -->
     ...generated table and provenance line...
@@ -195,16 +197,36 @@ def replace_block(text: str, name: str, content: str) -> str:
     return "\n".join([*lines[: starts[0] + 1], "", content, "", *lines[ends[0] :]])
 
 
+def find_document(root: Path, name: str) -> Path:
+    """The one file of README.md and docs/*.md under `root` that has the block `name`'s opening marker."""
+    begin = f"<!-- results:{name} -->"
+    candidates = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    found = [f for f in candidates if f.is_file() and begin in f.read_text().split("\n")]
+    if len(found) != 1:
+        where = ", ".join(str(f.relative_to(root)) for f in found) or "none of them"
+        raise ValueError(
+            f"block {name!r} must be in exactly one of README.md and docs/*.md; found in {where}"
+        )
+    return found[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("name", help="block name: the README's <!-- results:NAME --> ... <!-- /results:NAME -->")
     p.add_argument("run", type=Path, help="the run's JSON (format in this script's docstring)")
-    p.add_argument("--readme", type=Path, default=Path(__file__).resolve().parents[1] / "README.md")
+    p.add_argument(
+        "--readme",
+        type=Path,
+        default=None,
+        help="the file with the block (default: README.md or docs/*.md, where it is)",
+    )
     p.add_argument("--check", action="store_true", help="change nothing; exit 1 if the block is out of date")
     args = p.parse_args(argv)
     try:
         run = json.loads(args.run.read_text())
         content = render_block(run, args.name, str(args.run), args.run.resolve().parent)
+        if args.readme is None:
+            args.readme = find_document(Path(__file__).resolve().parents[1], args.name)
         old = args.readme.read_text()
         new = replace_block(old, args.name, content)
     except (OSError, ValueError, KeyError, TypeError) as err:

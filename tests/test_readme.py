@@ -142,3 +142,49 @@ def test_refuses_bad_input(tmp_path):
     run.write_text(json.dumps({"commit": "abcdef1", "columns": ["a"], "rows": [[1]]}))
     assert readme_tables.main(["missing", str(run), "--readme", str(readme)]) == 2
     assert readme.read_text() == README
+
+
+def test_finds_the_block_in_the_readme_or_the_docs(tmp_path):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "README.md").write_text(README)
+    (tmp_path / "docs" / "experiments.md").write_text(
+        "# log\n\n<!-- results:old -->\n<!-- /results:old -->\n"
+    )
+    assert readme_tables.find_document(tmp_path, "demo") == tmp_path / "README.md"
+    assert readme_tables.find_document(tmp_path, "old") == tmp_path / "docs" / "experiments.md"
+    with pytest.raises(ValueError, match="found in none of them"):
+        readme_tables.find_document(tmp_path, "missing")
+    (tmp_path / "docs" / "more.md").write_text(README)
+    with pytest.raises(ValueError, match="found in README.md, docs/more.md"):
+        readme_tables.find_document(tmp_path, "demo")
+
+
+def test_every_results_block_of_the_repository_is_in_one_document():
+    names = set()
+    for f in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        names |= set(re.findall(r"^<!-- results:([\w.-]+) -->$", f.read_text(), flags=re.M))
+    assert {"current", "experts", "slam", "bench"} <= names
+    for name in sorted(names):
+        readme_tables.find_document(ROOT, name)  # raises where a block is in two files
+
+
+def _anchors(markdown: str) -> set[str]:
+    """GitHub's heading anchors: lower case, punctuation but - and _ dropped, spaces as hyphens."""
+    heads = re.findall(r"^#+ (.+)$", re.sub(r"^```.*?^```", "", markdown, flags=re.M | re.S), flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in heads}
+
+
+def test_links_between_the_readme_and_the_docs_resolve():
+    docs = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    broken = []
+    for doc in docs:
+        for target in re.findall(r"\]\(([^)\s]+)\)", doc.read_text()):
+            if re.match(r"[a-z]+:", target):
+                continue  # a web address
+            path, _, anchor = target.partition("#")
+            file = (doc.parent / path).resolve() if path else doc
+            if not file.exists():
+                broken.append(f"{doc.name}: {target} (no such file)")
+            elif anchor and file.suffix == ".md" and anchor not in _anchors(file.read_text()):
+                broken.append(f"{doc.name}: {target} (no such heading)")
+    assert not broken, broken

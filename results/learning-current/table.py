@@ -1,0 +1,115 @@
+"""The README's `current` table: every policy on every DECO-Sim task at the task designs of this commit.
+
+    python results/learning-current/table.py     # reads the reports named below, writes current.readme.json
+    python benchmarks/readme_tables.py current results/learning-current/current.readme.json
+
+`plug_insert`'s rows are the `slam` table's (results/pad-levels/slam/: runs/dry's policies, trained on
+`plug_insert`'s demonstrations alone, evaluated under the slam rule); `lid_press`'s and `pick_place`'s come
+from one learning-benchmark run on those two tasks (this folder: its cells, evaluation reports and training
+metrics, copied from runs/tri). The experts ran on the same 100 evaluation seeds (from 100,000).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from deco.eval.report import wilson_interval
+
+HERE = Path(__file__).parent
+SLAM = HERE.parent / "pad-levels" / "slam"
+TASKS = ("pick_place", "lid_press", "plug_insert")
+# row label, the benchmark's evaluation folder name (None for a scripted expert), its training cell
+POLICIES = [
+    ("DECO", "DECO", "DECO"),
+    ("DECO.p", "DECO.p", "DECO.p"),
+    ("DECO.p, touch hidden", "DECO.p-touch-hidden", "DECO.p"),
+    ("DECO.p@1", "DECO.p@1", "DECO.p@1"),
+    ("DECO.p@1, touch hidden", "DECO.p@1-touch-hidden", "DECO.p@1"),
+    ("DECO.p@2", "DECO.p@2", "DECO.p@2"),
+    ("DECO.p@2, touch hidden", "DECO.p@2-touch-hidden", "DECO.p@2"),
+    ("DP", "DP", "DP"),
+    ("DP.t", "DP.t", "DP.t"),
+    ("DP.t, touch hidden", "DP.t-touch-hidden", "DP.t"),
+    ("ACT", "ACT", "ACT"),
+]
+
+
+def report(task: str, policy: str) -> Path:
+    folder = SLAM / "plain" if task == "plug_insert" else HERE
+    return folder / "evals" / policy / task / "eval_info.json"
+
+
+def expert_report(task: str, blind: bool) -> Path | None:
+    if task == "plug_insert":
+        return SLAM / "experts" / ("blind" if blind else "expert") / "eval_info.json"
+    if blind and task == "pick_place":
+        return None  # its expert reads no touch: the touch-blind expert is the expert itself
+    return HERE / "experts" / f"{'blind' if blind else 'expert'}_{task}" / "eval_info.json"
+
+
+def rate(path: Path | None) -> tuple[str, float | None]:
+    """'k/n [lo, hi]' and k/n of a report, or '' and None where the cell was not run."""
+    if path is None or not path.is_file():
+        return "", None
+    s = json.loads(path.read_text())["summary"]
+    k, n = s["successes"], s["episodes"]
+    lo, hi = wilson_interval(k, n)
+    return f"{k}/{n} [{lo:.0%}, {hi:.0%}]", k / n
+
+
+def trainable(cell: str) -> str:
+    """Trainable parameters of a training cell, from whichever run has it ('' where neither has)."""
+    counts = {
+        f"{json.loads(p.read_text())['params_trainable']:,}"
+        for p in (HERE / "cells" / f"train__{cell}.json", SLAM / "plain" / "cells" / f"train__{cell}.json")
+        if p.is_file()
+    }
+    return " / ".join(sorted(counts))
+
+
+def row(label: str, params: str, paths: dict[str, Path | None]) -> dict:
+    out = {"policy": label, "trainable params": params}
+    rates = []
+    for task in TASKS:
+        out[f"`{task}`"], r = rate(paths[task])
+        rates.append(r)
+    out["mean over the tasks"] = f"{sum(rates) / len(rates):.1%}" if None not in rates else ""
+    return out
+
+
+def rows() -> list[dict]:
+    every = [
+        row("touch expert", "scripted", {t: expert_report(t, blind=False) for t in TASKS}),
+        row(
+            "touch-blind expert",
+            "scripted",
+            {t: expert_report(t, blind=True) or expert_report(t, blind=False) for t in TASKS},
+        ),
+    ]
+    for label, policy, cell in POLICIES:
+        every.append(row(label, trainable(cell), {t: report(t, policy) for t in TASKS}))
+    return every
+
+
+def main() -> None:
+    table = {
+        "commit": "",
+        "date": "",
+        "machine": "",
+        "command": "",
+        "columns": ["policy", "trainable params", *(f"`{t}`" for t in TASKS), "mean over the tasks"],
+        "align": ["left", "right", "right", "right", "right", "right"],
+        "rows": rows(),
+        "note": "",
+    }
+    out = HERE / "current.readme.json"
+    if out.is_file():  # keep the provenance written by hand
+        old = json.loads(out.read_text())
+        table |= {k: old[k] for k in ("commit", "date", "machine", "command", "note") if k in old}
+    out.write_text(json.dumps(table, indent=1) + "\n")
+    print(f"{out}: {len(table['rows'])} rows")
+
+
+if __name__ == "__main__":
+    main()
