@@ -1,7 +1,12 @@
 """The README's `current` table: every policy on every DECO-Sim task at the task designs of this commit.
 
-    python results/learning-current/table.py     # reads the reports named below, writes current.readme.json
+    python results/learning-current/table.py     # reads the reports named below, writes the *.readme.json
     python benchmarks/readme_tables.py current results/learning-current/current.readme.json
+    python benchmarks/readme_tables.py current-lid results/learning-current/current-lid.readme.json
+    python benchmarks/readme_tables.py current-pick results/learning-current/current-pick.readme.json
+
+`current` is the README's summary, a row per policy and a column per task; `current-lid` and `current-pick`
+(the logbook's) have a row per evaluation of `lid_press` and `pick_place` with its stages and outcomes.
 
 `plug_insert`'s rows are the `slam` table's (results/pad-levels/slam/: runs/dry's policies, trained on
 `plug_insert`'s demonstrations alone, evaluated under the slam rule); `lid_press`'s and `pick_place`'s come
@@ -92,23 +97,44 @@ def rows() -> list[dict]:
     return every
 
 
-def main() -> None:
-    table = {
-        "commit": "",
-        "date": "",
-        "machine": "",
-        "command": "",
-        "columns": ["policy", "trainable params", *(f"`{t}`" for t in TASKS), "mean over the tasks"],
-        "align": ["left", "right", "right", "right", "right", "right"],
-        "rows": rows(),
-        "note": "",
-    }
-    out = HERE / "current.readme.json"
-    if out.is_file():  # keep the provenance written by hand
+def stage_rows(task: str) -> list[dict]:
+    """`readme_tables` "evals" rows of one task: the experts, then every policy evaluated on it."""
+    evals = []
+    for label, blind in (("touch expert", False), ("touch-blind expert", True)):
+        path = expert_report(task, blind)
+        if path is not None:
+            evals.append(
+                {"label": label, "eval_info": str(path.relative_to(HERE)), "extra": {"trainable params": ""}}
+            )
+    for label, policy, cell in POLICIES:
+        path = report(task, policy)
+        if path.is_file():
+            evals.append(
+                {
+                    "label": label,
+                    "eval_info": str(path.relative_to(HERE)),
+                    "extra": {"trainable params": trainable(cell)},
+                }
+            )
+    return evals
+
+
+def write(name: str, body: dict) -> None:
+    """HERE/NAME.readme.json with `body`, keeping the provenance written by hand into an earlier one."""
+    table = {"commit": "", "date": "", "machine": "", "command": "", **body, "note": ""}
+    out = HERE / f"{name}.readme.json"
+    if out.is_file():
         old = json.loads(out.read_text())
         table |= {k: old[k] for k in ("commit", "date", "machine", "command", "note") if k in old}
     out.write_text(json.dumps(table, indent=1) + "\n")
-    print(f"{out}: {len(table['rows'])} rows")
+    print(f"{out}: {len(body.get('rows') or body.get('evals'))} rows")
+
+
+def main() -> None:
+    columns = ["policy", "trainable params", *(f"`{t}`" for t in TASKS), "mean over the tasks"]
+    write("current", {"columns": columns, "align": ["left", *["right"] * 5], "rows": rows()})
+    write("current-lid", {"evals": stage_rows("lid_press"), "outcomes": True})
+    write("current-pick", {"evals": stage_rows("pick_place"), "outcomes": True})
 
 
 if __name__ == "__main__":
