@@ -19,8 +19,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from deco.eval.report import wilson_interval
-
 HERE = Path(__file__).parent
 SLAM = HERE.parent / "pad-levels" / "slam"
 TASKS = ("pick_place", "lid_press", "plug_insert")
@@ -58,8 +56,7 @@ def rate(path: Path | None) -> tuple[str, float | None]:
     if path is None or not path.is_file():
         return "", None
     s = json.loads(path.read_text())["summary"]
-    k, n = s["successes"], s["episodes"]
-    lo, hi = wilson_interval(k, n)
+    k, n, (lo, hi) = s["successes"], s["episodes"], s["ci95"]  # the report's Wilson interval
     return f"{k}/{n} [{lo:.0%}, {hi:.0%}]", k / n
 
 
