@@ -6,6 +6,7 @@ It reads no touch: the grasps close to fixed postures, so its blind version is i
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import ClassVar
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from deco.sim.tasks.pick_place import (
 class PickPlaceExpert(ScriptedExpert):
     """Both hands go at once: the left drags the plate while the right grasps the block; then the placement."""
 
+    # Metres added to each palm's (x, y) aim (world frame), to measure how far off a grasp still works.
+    aim_shift: ClassVar[dict[str, tuple[float, float]]] = {"left": (0.0, 0.0), "right": (0.0, 0.0)}
+
     def script(self) -> Iterator[np.ndarray]:
         task: PickPlace = self.env.task
         m, d = self.env.model, self.env.data
@@ -31,11 +35,17 @@ class PickPlaceExpert(ScriptedExpert):
         block = d.xpos[task.block].copy()
         yaw = _box_yaw(d.xmat[task.block].reshape(3, 3))
         left_rot, right_rot = PALM_DOWN, rotation_about_z(yaw) @ PALM_DOWN
-        # Palm centre a little behind the object: the fingers wrap its front, the thumb its back.
-        back = np.array([GRIP_BACK, 0.0, 0.0])
+        # Each palm aims at the middle of the region where its grasp holds (LEFT_GRIP, RIGHT_GRIP), so that a
+        # policy's centimetre of error still grasps; the fingers wrap the object's front, the thumb its back.
         lift = np.array([0.0, 0.0, 0.06])
-        left_grip = handle - back + np.array([0, 0, HANDLE_HALF[2] + 0.004])
-        right_grip = block - rotation_about_z(yaw) @ back + np.array([0, 0, BLOCK_HALF[2] + 0.004])
+        shift = {side: np.array([*self.aim_shift[side], 0.0]) for side in ("left", "right")}
+        left_grip = handle + np.array([*LEFT_GRIP, HANDLE_HALF[2] + 0.004]) + shift["left"]
+        right_grip = (
+            block
+            + rotation_about_z(yaw) @ np.array([*RIGHT_GRIP, 0.0])
+            + np.array([0, 0, BLOCK_HALF[2] + 0.004])
+            + shift["right"]
+        )
         yield from self.move(
             25,
             left=(left_grip + lift, left_rot),
@@ -61,7 +71,13 @@ class PickPlaceExpert(ScriptedExpert):
         yield from self.hold(60)
 
 
-GRIP_BACK = 0.0125  # palm centre this far behind the object's centre, along the fingers
+# The palm centre's (x, y) from the object's centre (the block's: in its own frame) where each grasp is aimed:
+# the middle of the window where the grasp holds. `python benchmarks/grasp_window.py` shifts the aim on a grid;
+# aimed at the handle's centre less 1.25 cm, as before, the grasp held for shifts of x -4..+1 cm and y 0..+4 cm
+# (nearer the plate the fingers land on it), and the block's for x -5..0 cm, y -3..+1 cm: a policy a
+# centimetre off the expert failed. Aimed here, it holds for shifts of +-2 cm on both axes.
+LEFT_GRIP = (-0.025, 0.02)
+RIGHT_GRIP = (-0.025, -0.01)
 PRE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.25])  # open, thumb beside the palm: clear of the object
 OPPOSED = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.1])  # open, thumb swung under the palm behind the object
 
