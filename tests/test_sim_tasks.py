@@ -516,3 +516,30 @@ def test_pad_levels_the_sliding_plug_reads_the_same_at_four_times_the_speed(tmp_
         and slow["releases_unseated"] == fast["releases_unseated"] == 0
     )
     assert "1.6 mm/step" in run.stdout
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_pick_place_grasp_holds_a_policys_centimetre_off_the_experts_aim(side):
+    """Each palm aims at the middle of the window where its grasp holds (benchmarks/grasp_window.py), so the
+    expert still drags the plate and places the block with either palm's aim 1.5 cm off in x and 1 cm in y
+    (aimed as before, at the window's edge, a palm 1 cm nearer the plate or forward failed)."""
+    env = DecoSimEnv("pick_place", render=False)
+    for shift in ((0.015, 0.0), (-0.015, 0.0), (0.0, 0.01), (0.0, -0.01)):
+        expert = make_expert(env)
+        expert.aim_shift = {"left": (0.0, 0.0), "right": (0.0, 0.0), side: shift}
+        info = _rollout(env, expert, 11)
+        assert info["success"], (side, shift, info)
+
+
+def test_grasp_window_prints_the_grid_of_successes():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "benchmarks" / "grasp_window.py"
+    run = subprocess.run(
+        [sys.executable, str(script), "--side", "right", "--seeds", "1", "--reach-cm", "0"],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert "right palm: successes of 1 per aim shift" in run.stdout
+    assert "every seed succeeds at 1 of 1 shifts, x 0..0 cm, y 0..0 cm" in run.stdout

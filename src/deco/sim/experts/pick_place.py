@@ -75,7 +75,7 @@ class PickPlaceExpert(ScriptedExpert):
 # the middle of the window where the grasp holds. `python benchmarks/grasp_window.py` shifts the aim on a grid;
 # aimed at the handle's centre less 1.25 cm, as before, the grasp held for shifts of x -4..+1 cm and y 0..+4 cm
 # (nearer the plate the fingers land on it), and the block's for x -5..0 cm, y -3..+1 cm: a policy a
-# centimetre off the expert failed. Aimed here, it holds for shifts of +-2 cm on both axes.
+# centimetre off the expert failed. Aimed here, it holds for shifts of +-2 cm (the block's: y -2..+1 cm).
 LEFT_GRIP = (-0.025, 0.02)
 RIGHT_GRIP = (-0.025, -0.01)
 PRE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.25])  # open, thumb beside the palm: clear of the object
