@@ -543,3 +543,20 @@ def test_grasp_window_prints_the_grid_of_successes():
     )  # fmt: skip
     assert "right palm: successes of 1 per aim shift" in run.stdout
     assert "every seed succeeds at 1 of 1 shifts, x 0..0 cm, y 0..0 cm" in run.stdout
+
+
+def test_pick_place_expert_drags_the_plate_to_a_place_one_frame_shows():
+    """The drag ends at PLATE_GOAL_Y wherever the plate started, not a fixed distance from its start (which a
+    frame of the moved plate does not show)."""
+    from deco.sim.tasks.pick_place import PLATE_GOAL_Y
+
+    env = DecoSimEnv("pick_place", render=False)
+    ends, starts = [], []
+    for seed in (11, 12):
+        expert = make_expert(env)
+        info = _rollout(env, expert, seed)
+        assert info["success"], info
+        starts.append(env.task.plate_start[1])
+        ends.append(env.data.xpos[env.task.plate][1])
+    assert abs(starts[0] - starts[1]) > 0.02  # the draws differ (by 2.7 cm)
+    assert ends == pytest.approx([PLATE_GOAL_Y, PLATE_GOAL_Y], abs=0.01)

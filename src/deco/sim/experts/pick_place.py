@@ -15,8 +15,8 @@ from deco.sim.tasks.pick_place import (
     BLOCK_HALF,
     HANDLE_HALF,
     HANDLE_OFFSET,
+    PLATE_GOAL_Y,
     PLATE_HALF,
-    PLATE_MOVE,
     PickPlace,
 )
 
@@ -57,8 +57,9 @@ class PickPlaceExpert(ScriptedExpert):
         yield from self.move(6, left_hand=OPPOSED, right_hand=OPPOSED)
         yield from self.move(12, left_hand=hand_closed(), right_hand=hand_closed())
         yield from self.hold(4)
-        # Drag the plate to the middle while lifting the block.
-        left_drag = left_grip + np.array([0.0, -PLATE_MOVE, 0.003])
+        # Drag the plate to the middle while lifting the block: to a place on the table, so that one frame shows
+        # whether the drag is done (the distance from where the plate started it does not).
+        left_drag = left_grip + np.array([0.0, PLATE_GOAL_Y - d.xpos[task.plate][1], 0.003])
         yield from self.move(30, left=(left_drag, left_rot), right=(right_grip + 2 * lift, right_rot))
         # Carry the block over the plate's actual position, keeping the grasp's offset, and put it down.
         held = d.xpos[task.block] - d.site_xpos[palm["right"]]

@@ -19,7 +19,10 @@ HANDLE_HALF = (0.015, 0.015, 0.04)
 HANDLE_OFFSET = (0.0, 0.09, HANDLE_HALF[2] - PLATE_HALF[2])
 BLOCK_HALF = (0.02, 0.02, 0.04)
 PLATE_START_X, PLATE_START_Y = (0.25, 0.31), (0.11, 0.17)
-PLATE_MOVE = 0.08  # the plate must come this far towards the middle (-y)
+PLATE_MOVE = 0.08  # the plate must come this far towards the middle (-y), less 2 cm of tolerance
+# Where the expert drags the plate's centre (y), wherever it started: 8-14 cm. A goal one frame shows (the plate
+# at a place on the table), where "8 cm from where it started" is not, once the plate has moved.
+PLATE_GOAL_Y = 0.03
 BLOCK_START_X, BLOCK_START_Y = (0.25, 0.32), (-0.22, -0.13)
 
 
