@@ -6,12 +6,15 @@
     python benchmarks/readme_tables.py current-pick results/learning-current/current-pick.readme.json
 
 `current` is the README's summary, a row per policy and a column per task; `current-lid` and `current-pick`
-(the logbook's) have a row per evaluation of `lid_press` and `pick_place` with its stages and outcomes.
+(the logbook's) have a row per evaluation of `lid_press` and `pick_place` (4dae5dc's design) with its stages
+and outcomes.
 
 `plug_insert`'s rows are the `slam` table's (results/pad-levels/slam/: runs/dry's policies, trained on
-`plug_insert`'s demonstrations alone, evaluated under the slam rule); `lid_press`'s and `pick_place`'s come
-from one learning-benchmark run on those two tasks (this folder: its cells, evaluation reports and training
-metrics, copied from runs/tri). The experts ran on the same 100 evaluation seeds (from 100,000).
+`plug_insert`'s demonstrations alone, evaluated under the slam rule); `lid_press`'s and the first
+`pick_place` column's come from one learning-benchmark run on those two tasks (this folder: its cells,
+evaluation reports and training metrics, copied from runs/tri). `pick_place` at this commit's design (since
+001d5e3) is results/learning-drag-goal/'s run, of the policies it trained. The experts ran on the same 100
+evaluation seeds (from 100,000).
 """
 
 from __future__ import annotations
@@ -21,7 +24,16 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 SLAM = HERE.parent / "pad-levels" / "slam"
-TASKS = ("pick_place", "lid_press", "plug_insert")
+NOW = HERE.parent / "learning-drag-goal"
+# "pick_place@now": pick_place at this commit's design (each palm aimed at the middle of its grasp window, the
+# plate dragged to a place on the table), from results/learning-drag-goal/; "pick_place" is 4dae5dc's design,
+# on which every policy ran. A mean over the three tasks with each.
+TASKS = ("pick_place", "pick_place@now", "lid_press", "plug_insert")
+MEANS = {
+    "mean, 4dae5dc's `pick_place`": ("pick_place", "lid_press", "plug_insert"),
+    "mean, this commit's": ("pick_place@now", "lid_press", "plug_insert"),
+}
+HEADINGS = {"pick_place": "`pick_place` at 4dae5dc", "pick_place@now": "`pick_place` at this commit"}
 # row label, the benchmark's evaluation folder name (None for a scripted expert), its training cell
 POLICIES = [
     ("DECO", "DECO", "DECO"),
@@ -39,11 +51,15 @@ POLICIES = [
 
 
 def report(task: str, policy: str) -> Path:
+    if task == "pick_place@now":
+        return NOW / "evals" / policy / "pick_place" / "eval_info.json"
     folder = SLAM / "plain" if task == "plug_insert" else HERE
     return folder / "evals" / policy / task / "eval_info.json"
 
 
 def expert_report(task: str, blind: bool) -> Path | None:
+    if task == "pick_place@now":
+        return None if blind else NOW / "experts" / "expert_pick_place" / "eval_info.json"
     if task == "plug_insert":
         return SLAM / "experts" / ("blind" if blind else "expert") / "eval_info.json"
     if blind and task == "pick_place":
@@ -70,13 +86,18 @@ def trainable(cell: str) -> str:
     return " / ".join(sorted(counts))
 
 
+def heading(task: str) -> str:
+    return HEADINGS.get(task, f"`{task}`")
+
+
 def row(label: str, params: str, paths: dict[str, Path | None]) -> dict:
     out = {"policy": label, "trainable params": params}
-    rates = []
+    rates = {}
     for task in TASKS:
-        out[f"`{task}`"], r = rate(paths[task])
-        rates.append(r)
-    out["mean over the tasks"] = f"{sum(rates) / len(rates):.1%}" if None not in rates else ""
+        out[heading(task)], rates[task] = rate(paths[task])
+    for name, tasks in MEANS.items():
+        r = [rates[t] for t in tasks]
+        out[name] = f"{sum(r) / len(r):.1%}" if None not in r else ""
     return out
 
 
@@ -116,10 +137,10 @@ def stage_rows(task: str) -> list[dict]:
     return evals
 
 
-def write(name: str, body: dict) -> None:
-    """HERE/NAME.readme.json with `body`, keeping the provenance written by hand into an earlier one."""
+def write(name: str, body: dict, home: Path = HERE) -> None:
+    """HOME/NAME.readme.json with `body`, keeping the provenance written by hand into an earlier one."""
     table = {"commit": "", "date": "", "machine": "", "command": "", **body, "note": ""}
-    out = HERE / f"{name}.readme.json"
+    out = home / f"{name}.readme.json"
     if out.is_file():
         old = json.loads(out.read_text())
         table |= {k: old[k] for k in ("commit", "date", "machine", "command", "note") if k in old}
@@ -128,8 +149,8 @@ def write(name: str, body: dict) -> None:
 
 
 def main() -> None:
-    columns = ["policy", "trainable params", *(f"`{t}`" for t in TASKS), "mean over the tasks"]
-    write("current", {"columns": columns, "align": ["left", *["right"] * 5], "rows": rows()})
+    columns = ["policy", "trainable params", *(heading(t) for t in TASKS), *MEANS]
+    write("current", {"columns": columns, "align": ["left", *["right"] * (len(columns) - 1)], "rows": rows()})
     write("current-lid", {"evals": stage_rows("lid_press"), "outcomes": True})
     write("current-pick", {"evals": stage_rows("pick_place"), "outcomes": True})
 
