@@ -29,26 +29,18 @@ def main() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
     from deco.sim.env import DecoSimEnv
-    from deco.sim.experts import make_expert
+    from deco.sim.experts import count_successes, make_expert
 
-    env = DecoSimEnv("pick_place", image_size=(24, 32))  # the expert reads no image: render little
+    env = DecoSimEnv("pick_place", render=False)  # the expert reads no image
     n = int(round(args.reach_cm / args.step_cm))
     offsets = [round(k * args.step_cm, 3) for k in range(-n, n + 1)]
     sides = ("left", "right") if args.side == "both" else (args.side,)
     for side in sides:
         grid: dict[tuple[float, float], int] = {}
         for dx, dy in itertools.product(offsets, offsets):
-            ok = 0
-            for k in range(args.seeds):
-                expert = make_expert(env)
-                expert.aim_shift = {"left": (0.0, 0.0), "right": (0.0, 0.0), side: (dx / 100, dy / 100)}
-                obs, _ = env.reset(seed=args.seed + k)
-                expert.reset()
-                while True:
-                    obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
-                    if terminated or truncated:
-                        break
-                ok += bool(info["success"])
+            expert = make_expert(env)
+            expert.aim_shift = {"left": (0.0, 0.0), "right": (0.0, 0.0), side: (dx / 100, dy / 100)}
+            ok = count_successes(env, expert, range(args.seed, args.seed + args.seeds))
             grid[dx, dy] = ok
         print(f"\n{side} palm: successes of {args.seeds} per aim shift (rows x cm, columns y cm)")
         print("  x \\ y " + "".join(f"{dy:>6g}" for dy in offsets))

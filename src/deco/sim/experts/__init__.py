@@ -6,7 +6,8 @@ drives any environment that has `model`, `data` and `task` (`deco.sim.env.DecoSi
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 from deco.sim.experts.base import ScriptedExpert, SimHandle
 from deco.sim.experts.lid_press import LidPressExpert
@@ -28,4 +29,18 @@ def make_expert(env: SimHandle, blind: Mapping[str, float] | None = None) -> Scr
     return EXPERTS[name](env, blind=blind)
 
 
-__all__ = ["EXPERTS", "ScriptedExpert", "SimHandle", "make_expert"]
+def count_successes(env: Any, expert: ScriptedExpert, seeds: Iterable[int]) -> int:
+    """Successful episodes of `expert` on `env` (a `DecoSimEnv`), one whole episode per seed."""
+    ok = 0
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        expert.reset()
+        while True:
+            obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
+            if terminated or truncated:
+                break
+        ok += bool(info["success"])
+    return ok
+
+
+__all__ = ["EXPERTS", "ScriptedExpert", "SimHandle", "count_successes", "make_expert"]

@@ -13,7 +13,7 @@ import itertools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from deco.sim.experts import EXPERTS, make_expert
+from deco.sim.experts import EXPERTS, count_successes, make_expert
 
 SWEEP_SEED = 1_000_000
 
@@ -72,18 +72,8 @@ def run_blind(task: str, params: Mapping[str, float], seeds: list[int]) -> int:
     """Successes of the blind expert with `params` on `seeds` (physics only, no rendering)."""
     from deco.sim.env import DecoSimEnv
 
-    ok = 0
     with DecoSimEnv(task, render=False) as env:
-        expert = make_expert(env, blind=params)
-        for seed in seeds:
-            obs, info = env.reset(seed=seed)
-            expert.reset()
-            while True:
-                obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
-                if terminated or truncated:
-                    break
-            ok += bool(info["success"])
-    return ok
+        return count_successes(env, make_expert(env, blind=params), seeds)
 
 
 def sweep_blind(

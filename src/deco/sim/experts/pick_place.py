@@ -73,8 +73,9 @@ class PickPlaceExpert(ScriptedExpert):
 
 
 # The palm centre's (x, y) from the object's centre (the block's: in its own frame) where each grasp is aimed:
-# the middle of the window where the grasp holds. `python benchmarks/grasp_window.py` shifts the aim on a grid;
-# aimed at the handle's centre less 1.25 cm, as before, the grasp held for shifts of x -4..+1 cm and y 0..+4 cm
+# the middle of the window where the grasp holds. `python benchmarks/grasp_window.py` shifts the aim on a grid.
+# Aimed at the centre less 1.25 cm, as before (measured on seeds 0-1 with the same loop before the script
+# existed), the handle's grasp held for shifts of x -4..+1 cm and y 0..+4 cm
 # (nearer the plate the fingers land on it), and the block's for x -5..0 cm, y -3..+1 cm: a policy a
 # centimetre off the expert failed. Aimed here, it holds for shifts of +-2 cm (the block's: y -2..+1 cm).
 LEFT_GRIP = (-0.025, 0.02)
