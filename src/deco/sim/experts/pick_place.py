@@ -33,7 +33,7 @@ class PickPlaceExpert(ScriptedExpert):
         palm = {side: m.site(f"{side}_palm").id for side in ("left", "right")}
         handle = d.xpos[task.plate] + np.array(HANDLE_OFFSET)
         block = d.xpos[task.block].copy()
-        yaw = _box_yaw(d.xmat[task.block].reshape(3, 3))
+        yaw = box_yaw(d.xmat[task.block].reshape(3, 3))
         left_rot, right_rot = PALM_DOWN, rotation_about_z(yaw) @ PALM_DOWN
         # Each palm aims at the middle of the region where its grasp holds (LEFT_GRIP, RIGHT_GRIP), so that a
         # policy's centimetre of error still grasps; the fingers wrap the object's front, the thumb its back.
@@ -84,7 +84,7 @@ PRE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.25])  # open, thumb beside the palm: 
 OPPOSED = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.1])  # open, thumb swung under the palm behind the object
 
 
-def _box_yaw(rot: np.ndarray) -> float:
+def box_yaw(rot: np.ndarray) -> float:
     """The box's yaw folded into [-pi/4, pi/4] (a square block looks the same every quarter turn)."""
     yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
     return (yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4
