@@ -65,7 +65,7 @@ def test_pick_place_randomises_the_scene():
 
 
 DRAWN = {
-    "pick_place": {"plate_x", "plate_y", "block_x", "block_y", "block_yaw", "stagger"},
+    "pick_place": {"plate_x", "plate_y", "block_x", "block_y", "block_yaw"},
     "lid_press": {"box_x", "box_y", "stop_stiffness"},
     "plug_insert": {"socket_x", "socket_y", "seat_depth", "friction"},
 }
@@ -560,48 +560,3 @@ def test_pick_place_expert_drags_the_plate_to_a_place_one_frame_shows():
         ends.append(env.data.xpos[env.task.plate][1])
     assert abs(starts[0] - starts[1]) > 0.02  # the draws differ (by 2.7 cm)
     assert ends == pytest.approx([PLATE_GOAL_Y, PLATE_GOAL_Y], abs=0.01)
-
-
-def test_pick_place_expert_starts_one_hand_the_drawn_stagger_after_the_other():
-    """Neither hand's progress tells when the other closes: each closes its fingers `task.stagger` control steps
-    apart, drawn per episode with either hand first, and the expert still succeeds."""
-    from deco.constants import JOINT_NAMES
-    from deco.sim.tasks.pick_place import STAGGER
-
-    env = DecoSimEnv("pick_place", render=False)
-    index = {side: JOINT_NAMES.index(f"{side}_hand_index") for side in ("left", "right")}
-    staggers = []
-    for seed in (11, 12, 13, 14):
-        expert = make_expert(env)
-        obs, info = env.reset(seed=seed)
-        expert.reset()
-        closing, step = {}, 0
-        while True:
-            action = expert.select_action(obs)
-            for side, i in index.items():
-                if side not in closing and action[i] > 0.7:
-                    closing[side] = step
-            obs, _, terminated, truncated, info = env.step(action)
-            step += 1
-            if terminated or truncated:
-                break
-        assert info["success"], (seed, info)
-        staggers.append(env.task.stagger)
-        assert closing["right"] - closing["left"] == env.task.stagger
-    assert all(abs(s) <= STAGGER for s in staggers)
-    assert min(staggers) < 0 < max(staggers), staggers  # these seeds draw both orders
-
-
-def test_staggered_motions_keep_to_their_own_side():
-    env = DecoSimEnv("pick_place", render=False)
-    obs, _ = env.reset(seed=0)
-    expert = make_expert(env)
-    expert.select_action(obs)  # starts the script: the expert now tracks the measured posture
-    start = expert.action.copy()
-    closed = np.full(6, 1.0)
-    frames = list(expert.staggered({"left": [(4, {"left_hand": closed})], "right": []}, lag={"left": 2}))
-    assert len(frames) == 6  # 2 steps late, 4 steps of motion; the right side did nothing
-    assert np.allclose(frames[1][7:13], start[7:13]) and np.allclose(frames[-1][7:13], closed)
-    assert all(np.allclose(f[13:], start[13:]) for f in frames)
-    with pytest.raises(ValueError, match="may only move"):
-        list(expert.staggered({"left": [(3, {"right_hand": closed})]}, lag={}))

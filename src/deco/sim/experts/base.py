@@ -11,7 +11,7 @@ minimum-jerk motion of both palms and hands; `select_action` advances the genera
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar, Protocol
 
 import mujoco
@@ -20,12 +20,10 @@ import numpy as np
 from deco.constants import (
     LEFT_ARM_SLICE,
     LEFT_HAND_SLICE,
-    LEFT_SLICE,
     OBS_STATE,
     OBS_TACTILE,
     RIGHT_ARM_SLICE,
     RIGHT_HAND_SLICE,
-    RIGHT_SLICE,
     tactile_key,
 )
 from deco.sim.ik import ArmIK
@@ -43,7 +41,6 @@ class SimHandle(Protocol):
 
 
 ARM_SLICES = {"left": LEFT_ARM_SLICE, "right": RIGHT_ARM_SLICE}
-SIDE_SLICES = {"left": LEFT_SLICE, "right": RIGHT_SLICE}  # a side's arm and hand
 HAND_SLICES = {"left": LEFT_HAND_SLICE, "right": RIGHT_HAND_SLICE}
 
 # Palm frame (x towards the fingers, z out of the palm) pointing down with the fingers forward.
@@ -189,34 +186,6 @@ class ScriptedExpert:
                     self.action[HAND_SLICES[side]] = h
                     self.hand[side] = h
             yield self.action.copy()
-
-    def staggered(
-        self, motions: Mapping[str, Sequence[tuple[int, dict[str, Any]]]], lag: Mapping[str, int]
-    ) -> Iterator[np.ndarray]:
-        """Each side's own sequence of `move`s, as (steps, keywords of `move` for that side only), the side
-        starting `lag[side]` control steps late: the two hands on timelines of their own. A side that is done
-        (or not yet started) keeps its posture."""
-        tracks = []
-        for side, sequence in motions.items():
-            keys = {side, f"{side}_hand"}
-            for _, kw in sequence:
-                if not set(kw) <= keys:
-                    raise ValueError(
-                        f"the {side} side's motions may only move {sorted(keys)}, got {sorted(kw)}"
-                    )
-            part = SIDE_SLICES[side]
-            frames = [self.action[part].copy()] * max(lag.get(side, 0), 0)
-            # each side's moves touch only its own joints, so they run one after the other
-            for steps, kw in sequence:
-                frames += [a[part] for a in self.move(steps, **kw)]
-            tracks.append((part, frames))
-        for t in range(max((len(f) for _, f in tracks), default=0)):
-            # every side's final posture, replaced where a side is still under way
-            action = self.action.copy()
-            for part, frames in tracks:
-                if frames:
-                    action[part] = frames[min(t, len(frames) - 1)]
-            yield action
 
     def approach_from_above(
         self, centre: np.ndarray, top: float, side: str = "right"

@@ -46,19 +46,16 @@ class PickPlaceExpert(ScriptedExpert):
             + np.array([0, 0, BLOCK_HALF[2] + 0.004])
             + shift["right"]
         )
-        # Each hand on its own timeline, one starting `task.stagger` control steps after the other, so that only a
-        # hand's own arrival tells when it closes (in step, the left hand's progress told it as well).
-        grips = {"left": (left_grip, left_rot), "right": (right_grip, right_rot)}
-        grasp = {
-            side: [
-                (25, {side: (grip + lift, rot), f"{side}_hand": PRE}),
-                (15, {side: (grip, rot)}),
-                (6, {f"{side}_hand": OPPOSED}),
-                (12, {f"{side}_hand": hand_closed()}),
-            ]
-            for side, (grip, rot) in grips.items()
-        }
-        yield from self.staggered(grasp, lag={"left": -task.stagger, "right": task.stagger})
+        yield from self.move(
+            25,
+            left=(left_grip + lift, left_rot),
+            right=(right_grip + lift, right_rot),
+            left_hand=PRE,
+            right_hand=PRE,
+        )
+        yield from self.move(15, left=(left_grip, left_rot), right=(right_grip, right_rot))
+        yield from self.move(6, left_hand=OPPOSED, right_hand=OPPOSED)
+        yield from self.move(12, left_hand=hand_closed(), right_hand=hand_closed())
         yield from self.hold(4)
         # Drag the plate to the middle while lifting the block: to a place on the table, so that one frame shows
         # whether the drag is done (the distance from where the plate started it does not).

@@ -1,8 +1,7 @@
 """`pick_place`: the left hand drags a plate by its handle to the middle, the right hand puts a block on it.
 
 Weakly tactile, like the paper's Task 1: vision and proprioception suffice. Randomised: the plate's and
-the block's start positions, the block's yaw, and how many control steps the expert starts one hand after
-the other (`stagger`: drawn with the scene, so that an episode's seed fixes it). Stages: the plate is moved (and held), the block is
+the block's start positions and the block's yaw. Stages: the plate is moved (and held), the block is
 lifted, the block stands on the plate released by the hand (success). A fall off the table is a "drop".
 """
 
@@ -25,10 +24,6 @@ PLATE_MOVE = 0.08  # the plate must come this far towards the middle (-y), less 
 # at a place on the table), where "8 cm from where it started" is not, once the plate has moved.
 PLATE_GOAL_Y = 0.03
 BLOCK_START_X, BLOCK_START_Y = (0.25, 0.32), (-0.22, -0.13)
-# The expert starts one hand up to this many control steps after the other, drawn per episode: with both hands
-# always in step, a demonstration's left hand tells when the right closes as well as the right's own arrival does,
-# and a policy learnt to close the right hand on the left's cue, wherever its palm was.
-STAGGER = 15
 
 
 class PickPlace(Task):
@@ -70,9 +65,6 @@ class PickPlace(Task):
         self.block_yaw = float(rng.uniform(-0.5, 0.5))
         set_free_pose(model, data, self.block, block, yaw=self.block_yaw)
         self.block_rest_z = BLOCK_HALF[2]
-        # control steps the right hand starts after the left (negative: the left after the right); drawn last, so
-        # that the poses above are those of the same seed before it was drawn
-        self.stagger = int(rng.integers(-STAGGER, STAGGER + 1))
 
     def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
         (px, py, _), (bx, by, _) = self.plate_start, self.block_start
@@ -82,7 +74,6 @@ class PickPlace(Task):
             "block_x": float(bx),
             "block_y": float(by),
             "block_yaw": self.block_yaw,
-            "stagger": float(self.stagger),
         }
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> TaskStatus:
