@@ -26,15 +26,22 @@ LID_EXPERTS = [
     (f"{label} expert", RESULTS / "learning-current" / "experts" / f"{name}_lid_press" / "eval_info.json")
     for label, name in (("touch", "expert"), ("touch-blind", "blind"))
 ]
-# table: (its folder, task, the experts' (label, report), the runs' (folder, row suffix))
+# table: (its folder, task, the experts' (label, report), the runs' (folder, row suffix), the policies)
 TABLES = {
     "longer-pick": (
         LONGER,
         "pick_place",
         [("touch expert", SHORTER / "experts" / "expert_pick_place" / "eval_info.json")],
         [(LONGER, ""), (SHORTER, " (runs/pick3)")],
+        ("DECO", "DECO.p", "DP", "ACT"),
     ),
-    "longer-lid": (LONGER, "lid_press", LID_EXPERTS, [(LONGER, ""), (SHORTER, " (runs/pick3)")]),
+    "longer-lid": (
+        LONGER,
+        "lid_press",
+        LID_EXPERTS,
+        [(LONGER, ""), (SHORTER, " (runs/pick3)")],
+        ("DECO", "DECO.p", "DP"),
+    ),
     "stagger": (
         STAGGER,
         "pick_place",
@@ -50,9 +57,9 @@ TABLES = {
             (SHORTER, ", hands in step (runs/pick3)"),
             (LONGER, ", hands in step"),
         ],
+        ("DECO",),
     ),
 }
-POLICIES = ("DECO", "DECO.p", "DP")
 
 
 def trained(folder: Path, policy: str) -> tuple[str, str]:
@@ -65,14 +72,20 @@ def relative(path: Path, home: Path) -> str:
     return str(path.relative_to(home) if path.is_relative_to(home) else Path("..", path.relative_to(RESULTS)))
 
 
-def evals(home: Path, task: str, experts: list[tuple[str, Path]], runs: list[tuple[Path, str]]) -> list[dict]:
+def evals(
+    home: Path,
+    task: str,
+    experts: list[tuple[str, Path]],
+    runs: list[tuple[Path, str]],
+    policies: tuple[str, ...],
+) -> list[dict]:
     """`readme_tables` "evals" rows of one table: the experts, then each run's policies evaluated on its task."""
     rows = [
         {"label": label, "eval_info": relative(path, home), "extra": {"trainable params": ""}}
         for label, path in experts
     ]
     for folder, suffix in runs:
-        for policy in POLICIES:
+        for policy in policies:
             path = folder / "evals" / policy / task / "eval_info.json"
             if path.is_file():
                 params, steps = trained(folder, policy)
@@ -91,9 +104,9 @@ def main() -> None:
     spec = importlib.util.spec_from_file_location("current_table", RESULTS / "learning-current" / "table.py")
     current = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(current)
-    for name, (home, task, experts, runs) in TABLES.items():
+    for name, (home, task, experts, runs, policies) in TABLES.items():
         if home.is_dir():
-            current.write(name, {"evals": evals(home, task, experts, runs), "outcomes": True}, home)
+            current.write(name, {"evals": evals(home, task, experts, runs, policies), "outcomes": True}, home)
 
 
 if __name__ == "__main__":
