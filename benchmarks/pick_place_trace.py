@@ -5,9 +5,10 @@
 Per episode: how it ended; how far the plate travelled towards the middle (at most and at the end; the task
 wants 8 cm) and when the left hand first held it; how long the right hand held the block, and where its palm
 was, in the block's frame, when its fingers began to close (the expert's aim is the same in every episode, so
-the policy's distance from it is its error at the grasp); and how far the observed state strayed from the training data, as the largest |normalised state| (the network's input:
-(x - mean) / std per joint) and the joint where it happened, with the largest distance of a commanded arm
-target from the joints. Seeds 0, 1, ... are the demonstrations' seeds.
+the policy's distance from it is its error at the grasp); and how far the observed state strayed from the
+training data, as the largest |normalised state| (the network's input: (x - mean) / std per joint) and the
+joint where it happened, with the largest distance of a commanded arm target from the joints. Seeds 0, 1,
+... are the demonstrations' seeds.
 """
 
 from __future__ import annotations
@@ -89,7 +90,8 @@ def main() -> None:
                 f"seed {seed} {name:6s} {len(travel)} steps, {'success' if info['success'] else info['failure']}; "
                 f"plate towards the middle: max {100 * max(travel):.1f} cm, end {100 * travel[-1]:.1f} cm; "
                 f"left hand holds it from step {first} for {sum(held)} steps; right hand holds the block "
-                f"{in_hand} steps, its palm at {_place(closing)} when it closed; max |normalised state| {z_max[0]:.1f} ({JOINT_NAMES[z_max[1]]}); "
+                f"{in_hand} steps, its palm at {_place(closing)} when it closed; "
+                f"max |normalised state| {z_max[0]:.1f} ({JOINT_NAMES[z_max[1]]}); "
                 f"max arm target - joints {jump:.2f} rad",
                 flush=True,
             )

@@ -14,7 +14,6 @@ window's run (results/learning-grasp-window/, runs/pick2 at cb8b5e1) and runs/tr
 from __future__ import annotations
 
 import importlib.util
-import json
 from pathlib import Path
 
 HERE = Path(__file__).parent
@@ -28,48 +27,17 @@ RUNS = {  # run folder: each table's row suffix for it ("" in its own table)
 POLICIES = ("DECO", "DECO.p", "DP", "ACT")
 
 
-def trainable(folder: Path, policy: str) -> str:
-    cell = folder / "cells" / f"train__{policy}.json"
-    return f"{json.loads(cell.read_text())['params_trainable']:,}" if cell.is_file() else ""
-
-
-def evals(name: str, home: Path) -> list[dict]:
-    """`readme_tables` "evals" rows of table NAME, whose JSON lies in HOME: the expert, then each run's policies."""
-    rows = [
-        {
-            "label": "touch expert",
-            "eval_info": "experts/expert_pick_place/eval_info.json",
-            "extra": {"trainable params": ""},
-        }
-    ]
-    for folder, suffixes in RUNS.items():
-        if name not in suffixes:
-            continue
-        for policy in POLICIES:
-            path = folder / "evals" / policy / "pick_place" / "eval_info.json"
-            if path.is_file():
-                where = (
-                    path.relative_to(home)
-                    if folder == home
-                    else Path("..", folder.name, path.relative_to(folder))
-                )
-                rows.append(
-                    {
-                        "label": policy + suffixes[name],
-                        "eval_info": str(where),
-                        "extra": {"trainable params": trainable(folder, policy)},
-                    }
-                )
-    return rows
-
-
 def main() -> None:
-    # the same writer as the README's current table (it keeps the provenance written by hand)
-    spec = importlib.util.spec_from_file_location("current_table", EARLIER / "table.py")
-    current = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(current)
+    # the rows and the writer of the longer-training run's tables, without the steps in the labels
+    tables = importlib.util.spec_from_file_location(
+        "longer_tables", HERE.parent / "learning-longer" / "tables.py"
+    )
+    longer = importlib.util.module_from_spec(tables)
+    tables.loader.exec_module(longer)
     for name, home in (("grasp-window", WINDOW), ("drag-goal", HERE)):
-        current.write(name, {"evals": evals(name, home), "outcomes": True}, home)
+        expert = [("touch expert", home / "experts" / "expert_pick_place" / "eval_info.json")]
+        runs = [(folder, suffixes[name]) for folder, suffixes in RUNS.items() if name in suffixes]
+        longer.write(name, home, longer.evals(home, "pick_place", expert, runs, POLICIES, steps=False))
 
 
 if __name__ == "__main__":

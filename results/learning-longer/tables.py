@@ -11,6 +11,7 @@ instead of 2000, the adapter on it 2500. `stagger`: results/learning-stagger/'s 
 `pick_place` demonstrations at 4c35412 (one hand starting up to 15 control steps after the other) and the
 same `lid_press` ones, DECO 2000 steps. Each table: the experts, the run's policies, then runs/pick3's
 (results/learning-drag-goal/), all on the same 100 evaluation seeds per task (from 100,000).
+results/learning-drag-goal/table.py builds its two tables with the same `evals` and `write`.
 """
 
 from __future__ import annotations
@@ -78,8 +79,10 @@ def evals(
     experts: list[tuple[str, Path]],
     runs: list[tuple[Path, str]],
     policies: tuple[str, ...],
+    steps: bool = True,
 ) -> list[dict]:
-    """`readme_tables` "evals" rows of one table: the experts, then each run's policies evaluated on its task."""
+    """`readme_tables` "evals" rows of one table: the experts, then each run's policies evaluated on its task,
+    each labelled with its training steps unless `steps` is false."""
     rows = [
         {"label": label, "eval_info": relative(path, home), "extra": {"trainable params": ""}}
         for label, path in experts
@@ -88,10 +91,10 @@ def evals(
         for policy in policies:
             path = folder / "evals" / policy / task / "eval_info.json"
             if path.is_file():
-                params, steps = trained(folder, policy)
+                params, trained_for = trained(folder, policy)
                 rows.append(
                     {
-                        "label": f"{policy}, {steps}{suffix}",
+                        "label": f"{policy}, {trained_for}{suffix}" if steps else policy + suffix,
                         "eval_info": relative(path, home),
                         "extra": {"trainable params": params},
                     }
@@ -99,14 +102,24 @@ def evals(
     return rows
 
 
+def load(path: Path):
+    """Another results folder's table script, as a module."""
+    spec = importlib.util.spec_from_file_location(f"{path.parent.name}_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write(name: str, home: Path, rows: list[dict]) -> None:
+    """HOME/NAME.readme.json from "evals" rows, with the README's current table's writer (which keeps the
+    provenance written by hand)."""
+    load(RESULTS / "learning-current" / "table.py").write(name, {"evals": rows, "outcomes": True}, home)
+
+
 def main() -> None:
-    # the same writer as the README's current table (it keeps the provenance written by hand)
-    spec = importlib.util.spec_from_file_location("current_table", RESULTS / "learning-current" / "table.py")
-    current = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(current)
     for name, (home, task, experts, runs, policies) in TABLES.items():
         if home.is_dir():
-            current.write(name, {"evals": evals(home, task, experts, runs, policies), "outcomes": True}, home)
+            write(name, home, evals(home, task, experts, runs, policies))
 
 
 if __name__ == "__main__":
