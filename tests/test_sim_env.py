@@ -168,8 +168,8 @@ def test_first_touch_and_peak_pad_force_follow_the_pads():
 
 
 def test_registry_holds_real_tasks_and_suggests_names():
-    assert set(TASKS) == {"pick_place", "lid_press", "plug_insert"}
-    assert sorted(t.task_index for t in TASKS.values()) == [0, 1, 2]
+    assert set(TASKS) == {"pick_place", "lid_press", "plug_insert", "probe_button"}
+    assert sorted(t.task_index for t in TASKS.values()) == [0, 1, 2, 3]
     for name in TASKS:
         task = get_task(name)
         assert task.max_steps <= 400 and len(task.stages) >= 2

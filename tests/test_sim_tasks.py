@@ -26,6 +26,7 @@ from deco.sim.tasks.plug_insert import (
     SOCKET_X,
     SOCKET_Y,
 )
+from deco.sim.tasks.probe_button import CLASSES, ROW_X, ROW_Y, SAMPLE_X, SAMPLE_Y
 
 
 def _rollout(env, policy, seed):
@@ -52,6 +53,7 @@ def test_every_task_has_an_expert_and_a_touch_class():
         "pick_place": "weak",
         "lid_press": "strong",
         "plug_insert": "strong",
+        "probe_button": "strong",
     }
 
 
@@ -68,6 +70,7 @@ DRAWN = {
     "pick_place": {"plate_x", "plate_y", "block_x", "block_y", "block_yaw"},
     "lid_press": {"box_x", "box_y", "stop_stiffness"},
     "plug_insert": {"socket_x", "socket_y", "seat_depth", "friction"},
+    "probe_button": {"sample_x", "sample_y", "row_x", "row_y", "stiffness_class"},
 }
 
 
@@ -90,6 +93,8 @@ def test_drawn_reports_what_the_reset_drew(task):
         "lid_press": {"box_x": BOX_X, "box_y": BOX_Y, "stop_stiffness": STOP_STIFFNESS},
         "plug_insert": {"socket_x": SOCKET_X, "socket_y": SOCKET_Y, "seat_depth": SEAT_DEPTH,
                         "friction": FRICTION},
+        "probe_button": {"sample_x": SAMPLE_X, "sample_y": SAMPLE_Y, "row_x": ROW_X, "row_y": ROW_Y,
+                         "stiffness_class": (0, len(CLASSES) - 1)},
     }[task]  # fmt: skip
     for draw in draws:
         assert all(lo <= draw[k] <= hi for k, (lo, hi) in ranges.items()), draw

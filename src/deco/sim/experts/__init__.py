@@ -13,11 +13,13 @@ from deco.sim.experts.base import ScriptedExpert, SimHandle
 from deco.sim.experts.lid_press import LidPressExpert
 from deco.sim.experts.pick_place import PickPlaceExpert
 from deco.sim.experts.plug_insert import PlugInsertExpert
+from deco.sim.experts.probe_button import ProbeButtonExpert
 
 EXPERTS: dict[str, type[ScriptedExpert]] = {
     "pick_place": PickPlaceExpert,
     "lid_press": LidPressExpert,
     "plug_insert": PlugInsertExpert,
+    "probe_button": ProbeButtonExpert,
 }
 
 

@@ -7,6 +7,8 @@ Registered now:
                  which only the pads feel; over-pressing jams it (strongly tactile)
     plug_insert  push a plug into an opaque socket until it seats at a hidden depth, felt as a force rise;
                  pushing on breaks it (strongly tactile)
+    probe_button feel which of three stiffnesses a sample has with the right hand, press the matching
+                 button with the left (strongly tactile: one discrete fact only the pads tell)
 
 Planned, on the same `Task` base class: `sorting` (objects on a moving conveyor, each dropped into the
 bin of its colour). Scripted experts live in `deco.sim.experts`, which imports the tasks, never the
@@ -19,8 +21,9 @@ from deco.sim.tasks.base import Task, TaskStatus
 from deco.sim.tasks.lid_press import LidPress
 from deco.sim.tasks.pick_place import PickPlace
 from deco.sim.tasks.plug_insert import PlugInsert
+from deco.sim.tasks.probe_button import ProbeButton
 
-TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (PickPlace, LidPress, PlugInsert)}
+TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (PickPlace, LidPress, PlugInsert, ProbeButton)}
 
 
 def get_task(name: str) -> Task:
@@ -34,4 +37,4 @@ def get_task(name: str) -> Task:
     return TASKS[name]()
 
 
-__all__ = ["TASKS", "LidPress", "PickPlace", "PlugInsert", "Task", "TaskStatus", "get_task"]
+__all__ = ["TASKS", "LidPress", "PickPlace", "PlugInsert", "ProbeButton", "Task", "TaskStatus", "get_task"]

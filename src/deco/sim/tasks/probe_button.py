@@ -1,0 +1,187 @@
+"""`probe_button`: feel how stiff a sample is with the right hand, press the button that matches it with the left.
+
+Strongly tactile, as a decision: the touch carries one discrete fact that nothing else does, and the rest
+of the task is the coarse reaching and pressing that the other tasks' policies already do well. It is
+the test of whether a policy acts on what it feels when acting on it takes no finer control than
+acting on what it sees.
+
+- The sample is a post with a sprung cap. Its stiffness is one of three classes (SAMPLE_STIFFNESS:
+  soft, medium, hard), drawn per episode with equal odds; every sample looks the same.
+- The right hand presses the cap a fixed depth (a position the cameras and joints can aim at; the
+  expert presses PROBE_DEPTH). The arm's position servo takes it there whatever the stiffness, so the
+  cap moves the same in every class and the cameras see no difference. The pads read the spring's
+  force: 1.8, 4.2 or 10.6 N at the expert's depth.
+- A row of three buttons stands in front of the left hand, one per class (green soft, yellow medium,
+  red hard; their order along the row is fixed). The left hand must press the button of the sample's
+  class. A wrong button pressed half way down fails the episode at once ("wrong_button").
+
+The right hand goes on pressing the sample while the left hand reaches for its button, so the pads go
+on reading the class in every frame of the decision: a policy that sees one frame needs no memory.
+Every cap's spring is preloaded (PRELOAD, more than the cap's weight) so no cap sags by its stiffness
+at rest.
+
+A policy without touch can only guess: the touch-blind expert (the same script with a fixed button,
+chosen by the sweep) succeeds in about a third of the episodes.
+
+Randomised: the sample's position, the button row's position, the class. Stages: the sample has been
+pressed (its cap down PROBED), the right button has been pressed down (success).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from deco.sim.robot import WORLD_COLLISION, fmt_vec
+from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, subtree_bodies
+
+CLASSES = ("soft", "medium", "hard")
+SAMPLE_STIFFNESS = (200.0, 800.0, 2400.0)  # N/m of the sample cap's spring, per class
+PRELOAD = 1.0  # N every cap's spring pushes up with at rest (more than the cap's weight)
+SAMPLE_POST_HALF = (0.03, 0.03, 0.025)
+SAMPLE_CAP_HALF = (0.035, 0.035, 0.006)
+SAMPLE_TRAVEL = 0.012  # m the sample's cap can go down at most (a hard bottom)
+PROBE_DEPTH = 0.004  # m the expert presses the sample's cap
+PROBED = 0.002  # m down that counts the sample as pressed
+SAMPLE_X, SAMPLE_Y = (0.25, 0.33), (-0.17, -0.07)
+
+BUTTON_POST_HALF = (0.018, 0.018, 0.03)
+BUTTON_CAP_HALF = (0.02, 0.02, 0.005)
+BUTTON_SPACING = 0.09  # m between the buttons' centres, along y
+BUTTON_TRAVEL = 0.01  # m to the button's hard bottom
+BUTTON_STIFFNESS = 150.0  # N/m of every button's spring
+BUTTON_DOWN = 0.007  # m down that presses a button
+WRONG_DOWN = 0.005  # m down that presses a wrong button
+BUTTON_COLOURS = ("0.2 0.7 0.3 1", "0.85 0.75 0.2 1", "0.8 0.2 0.2 1")
+# The row's middle button; the soft one is nearest the middle of the table (smaller y).
+ROW_X, ROW_Y = (0.26, 0.32), (0.15, 0.19)
+
+
+class ProbeButton(Task):
+    name = "probe_button"
+    task_index = 3
+    max_steps = 180
+    stages = ("probed", "pressed")
+    description = "press the sample with the right hand, then the button of its stiffness with the left"
+    touch = "strong"
+
+    def bodies_xml(self) -> str:
+        sample = self._post_xml(
+            "sample", SAMPLE_POST_HALF, SAMPLE_CAP_HALF, SAMPLE_TRAVEL, SAMPLE_STIFFNESS[0], "0.55 0.55 0.6 1"
+        )
+        buttons = "".join(
+            self._post_xml(
+                f"button{i}",
+                BUTTON_POST_HALF,
+                BUTTON_CAP_HALF,
+                BUTTON_TRAVEL,
+                BUTTON_STIFFNESS,
+                BUTTON_COLOURS[i],
+                pos=f"0 {(i - 1) * BUTTON_SPACING:g} 0",
+            )
+            for i in range(len(CLASSES))
+        )
+        return f"""{sample}
+    <body name="button_row" pos="0.29 0.17 0">{buttons}
+    </body>"""
+
+    @staticmethod
+    def _post_xml(name, post, cap, travel, stiffness, rgba, pos="0.29 -0.12 0") -> str:
+        """A fixed post with a cap on a sprung slide joint; the joint's 0 is the cap's top rest."""
+        gap = 0.004  # between the post's top and the cap's underside at rest: more than the travel's end
+        cap_z = 2 * post[2] + travel + gap + cap[2]
+        return f"""
+    <body name="{name}" pos="{pos}">
+      <geom name="{name}_post" type="box" pos="0 0 {post[2]:g}" size="{fmt_vec(post)}" rgba="0.3 0.3 0.32 1"
+            {WORLD_COLLISION}/>
+      <body name="{name}_cap" pos="0 0 {cap_z:.6g}">
+        <joint name="{name}" type="slide" axis="0 0 1" range="{-travel:g} 0" stiffness="{stiffness:g}"
+               springref="{PRELOAD / stiffness:.6g}" damping="2" armature="0.01" solreflimit="0.004 1"/>
+        <geom name="{name}_cap" type="box" size="{fmt_vec(cap)}" rgba="{rgba}" mass="0.05"
+              friction="1.0 0.01 0.001" {WORLD_COLLISION}/>
+      </body>
+    </body>"""
+
+    def extra_xml(self) -> str:
+        # Posts are welded to the world, so MuJoCo's parent-child filter does not apply to their caps.
+        pairs = [("sample", "sample_cap")] + [(f"button{i}", f"button{i}_cap") for i in range(len(CLASSES))]
+        excludes = "".join(f'<exclude body1="{a}" body2="{b}"/>' for a, b in pairs)
+        return f"\n  <contact>{excludes}</contact>"
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self.sample = body_id(model, "sample")
+        self.sample_cap = body_id(model, "sample_cap")
+        self.row = body_id(model, "button_row")
+        self.sample_joint = joint_id(model, "sample")
+        self.sample_qadr = int(model.jnt_qposadr[self.sample_joint])
+        self.caps = [body_id(model, f"button{i}_cap") for i in range(len(CLASSES))]
+        self.button_qadr = [int(model.jnt_qposadr[joint_id(model, f"button{i}")]) for i in range(len(CLASSES))]
+        self.robot = subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
+            model, body_id(model, "left_hand")
+        )
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        place_clear(model, data, rng, self.sample, SAMPLE_X, SAMPLE_Y, self.robot)
+        place_clear(model, data, rng, self.row, ROW_X, ROW_Y, self.robot)
+        self.stiffness_class = int(rng.integers(len(CLASSES)))
+        k = SAMPLE_STIFFNESS[self.stiffness_class]
+        model.jnt_stiffness[self.sample_joint] = k
+        model.qpos_spring[self.sample_qadr] = PRELOAD / k
+        self.probed = False
+        self.wrong = False
+        self.deepest_probe = 0.0
+        self.peak_force = 0.0
+        self._down_steps = 0
+
+    def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
+        sx, sy = model.body_pos[self.sample][:2]
+        rx, ry = model.body_pos[self.row][:2]
+        return {
+            "sample_x": float(sx),
+            "sample_y": float(sy),
+            "row_x": float(rx),
+            "row_y": float(ry),
+            "stiffness_class": float(self.stiffness_class),
+        }
+
+    def measures(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        return {"deepest_probe": self.deepest_probe, "peak_probe_force": self.peak_force}
+
+    def probe_depth(self, data: mujoco.MjData) -> float:
+        return max(0.0, -float(data.qpos[self.sample_qadr]))
+
+    def probe_force(self, data: mujoco.MjData) -> float:
+        """The sample's spring force now (N): what the pads read while the hand holds its cap down."""
+        k = SAMPLE_STIFFNESS[self.stiffness_class]
+        return PRELOAD + k * self.probe_depth(data)
+
+    def button_depth(self, data: mujoco.MjData, i: int) -> float:
+        return max(0.0, -float(data.qpos[self.button_qadr[i]]))
+
+    def button_top(self, data: mujoco.MjData, i: int) -> np.ndarray:
+        """The centre of button `i`'s top face now (world)."""
+        return data.xpos[self.caps[i]] + np.array([0.0, 0.0, BUTTON_CAP_HALF[2]])
+
+    def sample_top(self, data: mujoco.MjData) -> np.ndarray:
+        return data.xpos[self.sample_cap] + np.array([0.0, 0.0, SAMPLE_CAP_HALF[2]])
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        depth = self.probe_depth(data)
+        self.deepest_probe = max(self.deepest_probe, depth)
+        if depth >= PROBED:
+            self.probed = True
+            self.peak_force = max(self.peak_force, self.probe_force(data))
+        for i in range(len(CLASSES)):
+            if i != self.stiffness_class and self.button_depth(data, i) >= WRONG_DOWN:
+                self.wrong = True
+        right = self.button_depth(data, self.stiffness_class) >= BUTTON_DOWN
+        self._down_steps = self._down_steps + 1 if right else 0
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> TaskStatus:
+        pressed = self._down_steps >= 2 and not self.wrong
+        return TaskStatus(
+            success=pressed,
+            stage=2 if pressed else 1 if self.probed else 0,
+            failure="wrong_button" if self.wrong else None,
+            conditions=(self.probed, pressed),
+        )

@@ -1,0 +1,80 @@
+"""`probe_button`: the sample's class is felt and not seen, the right button succeeds and a wrong one fails."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from deco.sim.env import DecoSimEnv
+from deco.sim.experts import make_expert
+from deco.sim.experts.base import hand_force
+from deco.sim.experts.probe_button import CLASS_FORCE, ProbeButtonExpert
+from deco.sim.robot import home_action
+from deco.sim.tasks.probe_button import CLASSES
+
+# Seeds 0, 1 and 5 draw the classes medium, soft and hard (checked below).
+ONE_PER_CLASS = {0: 1, 1: 0, 5: 2}
+
+
+def _run(env, expert, seed):
+    obs, info = env.reset(seed=seed)
+    expert.reset()
+    while True:
+        obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
+        if terminated or truncated:
+            return info
+
+
+def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch):
+    """At the moment the expert decides, the pads' force differs between the classes by more than twice,
+    while the sample's cap (what the cameras see) lies within 1 mm and the measured palm within 0.5 mm."""
+    env = DecoSimEnv("probe_button", render=False)
+    palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
+    seen: dict[int, tuple[float, float, float]] = {}
+    choose = ProbeButtonExpert._choose
+
+    def spy(self):
+        task, d = self.env.task, self.env.data
+        seen[task.stiffness_class] = (hand_force(self.obs, "right"), task.probe_depth(d), d.site_xpos[palm][2])
+        return choose(self)
+
+    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+    for seed, cls in ONE_PER_CLASS.items():
+        info = _run(env, make_expert(env), seed)
+        assert env.task.stiffness_class == cls and info["success"], (seed, info)
+    force, depth, palm_z = (np.array([seen[c][i] for c in range(len(CLASSES))]) for i in range(3))
+    assert np.all(force[1:] > 2 * force[:-1]), force
+    assert force[0] < CLASS_FORCE[0] < force[1] < CLASS_FORCE[1] < force[2]
+    assert np.ptp(depth) < 1e-3 and np.ptp(palm_z) < 5e-4, (depth, palm_z)
+
+
+def test_a_fixed_button_succeeds_on_its_own_class_and_fails_at_once_on_the_others():
+    env = DecoSimEnv("probe_button", render=False)
+    for seed, cls in ONE_PER_CLASS.items():
+        for button in range(len(CLASSES)):
+            info = _run(env, make_expert(env, blind={"button": float(button)}), seed)
+            if button == cls:
+                assert info["success"], (seed, button, info)
+            else:
+                assert not info["success"] and info["failure"] == "wrong_button", (seed, button, info)
+                assert info["stages_reached"] == [True, False]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_class_changes_nothing_but_the_spring(seed):
+    """Drawn alike, the scenes of two classes render alike at rest: the class is in the cap's spring only,
+    whose preload is the same in every class."""
+
+    def frames(stiffer: float) -> list[np.ndarray]:
+        with DecoSimEnv("probe_button", render=True, image_size=(48, 64)) as env:
+            env.reset(seed=seed)
+            task = env.task
+            env.model.jnt_stiffness[task.sample_joint] *= stiffer
+            env.model.qpos_spring[task.sample_qadr] /= stiffer
+            for _ in range(3):
+                obs, *_ = env.step(home_action())
+            return [obs[k] for k in ("observation.images.left", "observation.images.right")]
+
+    for a, b in zip(frames(1.0), frames(12.0)):
+        assert np.array_equal(a, b)
