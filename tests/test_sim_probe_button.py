@@ -1,4 +1,4 @@
-"""`probe_button`: the sample's class is felt and not seen, the right button succeeds and a wrong one fails."""
+"""`probe_button`: the class is felt and not seen; the right button succeeds and a wrong one fails."""
 
 from __future__ import annotations
 
@@ -36,7 +36,11 @@ def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch
 
     def spy(self):
         task, d = self.env.task, self.env.data
-        seen[task.stiffness_class] = (hand_force(self.obs, "right"), task.probe_depth(d), d.site_xpos[palm][2])
+        seen[task.stiffness_class] = (
+            hand_force(self.obs, "right"),
+            task.probe_depth(d),
+            d.site_xpos[palm][2],
+        )
         return choose(self)
 
     monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)

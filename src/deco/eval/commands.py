@@ -17,7 +17,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--checkpoint", required=True, help="checkpoint directory (config.json, model.safetensors)"
     )
     p.add_argument("--adapter", default=None, help="tactile adapter directory to load onto the checkpoint")
-    p.add_argument("--task", required=True, help="DECO-Sim task (pick_place, lid_press, plug_insert, probe_button)")
+    p.add_argument(
+        "--task", required=True, help="DECO-Sim task (pick_place, lid_press, plug_insert, probe_button)"
+    )
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=1000, help="episode k uses seed + k (demos use 0, 1, ...)")
     p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes")

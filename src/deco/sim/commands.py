@@ -12,7 +12,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     verbs = sim.add_subparsers(dest="sim_verb", metavar="SIM_VERB", required=True)
 
     p = verbs.add_parser("expert", help="run a task's scripted expert and print its success rate")
-    p.add_argument("--task", required=True, help="task name (pick_place, lid_press, plug_insert, probe_button)")
+    p.add_argument(
+        "--task", required=True, help="task name (pick_place, lid_press, plug_insert, probe_button)"
+    )
     p.add_argument(
         "--blind",
         action="store_true",
@@ -32,7 +34,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_expert)
 
     p = verbs.add_parser("record", help="record successful expert demonstrations")
-    p.add_argument("--task", required=True, help="task name (pick_place, lid_press, plug_insert, probe_button)")
+    p.add_argument(
+        "--task", required=True, help="task name (pick_place, lid_press, plug_insert, probe_button)"
+    )
     p.add_argument("--episodes", type=int, required=True, help="number of successful episodes to keep")
     p.add_argument("--out", required=True, help="output folder (DECO-50 layout) or LeRobot dataset root")
     p.add_argument("--format", choices=("deco50", "lerobot"), default="deco50")

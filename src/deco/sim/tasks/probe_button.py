@@ -1,4 +1,4 @@
-"""`probe_button`: feel how stiff a sample is with the right hand, press the button that matches it with the left.
+"""`probe_button`: feel how stiff a sample is with the right hand, press its button with the left.
 
 Strongly tactile, as a decision: the touch carries one discrete fact that nothing else does, and the rest
 of the task is the coarse reaching and pressing that the other tasks' policies already do well. It is
@@ -115,7 +115,9 @@ class ProbeButton(Task):
         self.sample_joint = joint_id(model, "sample")
         self.sample_qadr = int(model.jnt_qposadr[self.sample_joint])
         self.caps = [body_id(model, f"button{i}_cap") for i in range(len(CLASSES))]
-        self.button_qadr = [int(model.jnt_qposadr[joint_id(model, f"button{i}")]) for i in range(len(CLASSES))]
+        self.button_qadr = [
+            int(model.jnt_qposadr[joint_id(model, f"button{i}")]) for i in range(len(CLASSES))
+        ]
         self.robot = subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
             model, body_id(model, "left_hand")
         )
