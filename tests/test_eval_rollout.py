@@ -130,6 +130,29 @@ def test_batched_episodes_are_the_episodes_one_at_a_time(tmp_path, monkeypatch):
     assert [r.video is not None for r in results[2]] == [True, False, False]
 
 
+def test_a_refused_observation_fails_its_own_episode_and_not_its_batch(tmp_path, monkeypatch):
+    """Side by side, the episode whose state the policy refuses (far outside the training range) fails with
+    the error, at the step it would fail alone; the others run to their ends as they do alone."""
+    observation = rollout._Rollout.observation
+
+    def broken_state(self):
+        obs = observation(self)
+        if self.episode == 1 and self.env.steps >= 2:
+            obs["observation.state"] = np.full_like(obs["observation.state"], 1e12)
+        return obs
+
+    monkeypatch.setattr(rollout._Rollout, "observation", broken_state)
+    factory = functools.partial(
+        checkpoint_policy, str(make_checkpoint(tmp_path / "ckpt")), None, n_action_steps=2
+    )
+    job = dict(seed=5, render=True, image_size=(48, 64), max_steps=6)
+    ends = {
+        b: [(r.failure, r.steps) for r in run_episodes(factory, "pick_place", 3, batch_size=b, **job)]
+        for b in (1, 3)
+    }
+    assert ends[1] == ends[3] == [("timeout", 6), ("error", 2), ("timeout", 6)]
+
+
 def test_batched_episodes_need_policy_sessions(tmp_path):
     with pytest.raises(ValueError, match="needs a policy with sessions"):
         run_episodes(expert_factory, "lid_press", 2, render=False, batch_size=2)

@@ -10,7 +10,14 @@ from deco.constants import OBS_STATE, TASK_INDEX, image_key, tactile_key
 from deco.data.transforms import letterbox, resize
 from deco.model.deco import DECO
 from deco.policy import DecoPolicy
-from deco.runtime import ObservationError, PolicyRuntime, TemporalEnsembler, select_actions
+from deco.runtime import (
+    RANGE_TOLERANCE,
+    ObservationError,
+    PolicyRuntime,
+    TemporalEnsembler,
+    select_actions,
+    state_bounds,
+)
 from helpers import varied_stats, wake
 
 DATA = {"cameras": ["left", "right"], "tactile_sensors": ["left", "right"], "fps": 30, "resize": "letterbox"}
@@ -137,6 +144,17 @@ def test_clamp_state_holds_the_state_to_the_datasets_range(ckpt, tmp_path):
     assert clamped.metadata["clamp_state"] is True and free.metadata["clamp_state"] is False
     with pytest.raises(ValueError, match="min and max"):  # stats with mean and std only
         PolicyRuntime.from_checkpoint(ckpt, clamp_state=True)
+
+
+def test_a_dimension_that_never_moved_admits_what_contact_does_to_it():
+    """The range guard catches units and garbage, not a flat finger bent by contact: a dimension constant
+    in the data (every finger at 0) admits 1.3 rad and refuses 10 rad, 1e7 and 1e12."""
+    stats = {OBS_STATE: {"min": [0.0] * 3 + [-0.5], "max": [0.0] * 3 + [0.5]}}
+    lo, hi = state_bounds(stats, 4, RANGE_TOLERANCE)
+    inside = lambda x: bool(np.all((lo <= x) & (x <= hi)))  # noqa: E731
+    assert inside(np.array([1.3, -1.3, 0.0, 60.0]))
+    assert not any(inside(np.array([v, 0.0, 0.0, 0.0])) for v in (10.0, 1e7, 1e12))
+    assert not inside(np.array([0.0, 0.0, 0.0, 200.0]))  # 200 spans of a dimension that moved
 
 
 def test_noise_scale_multiplies_the_starting_noise(ckpt):

@@ -42,6 +42,7 @@ from deco.observation import Feature, ObservationError, observation_features
 from deco.policy import DecoPolicy
 
 RANGE_TOLERANCE = 100.0  # a state value more than this many dataset spans outside the range is refused
+MIN_SPAN = 0.05  # the least span a state dimension counts as having, however little it moved in the data
 
 
 class NonFiniteActionError(RuntimeError):
@@ -102,9 +103,10 @@ def state_bounds(
     if found is None:
         return None
     lo, hi = found
-    # At least 0.01 per dimension: a joint that never moved in the demonstrations (a head at 0 rad)
-    # still admits a policy's small drift (+-1 rad at the default tolerance); 1e12 is still refused.
-    span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, 1e-2)])
+    # At least MIN_SPAN per dimension: a joint that never moved in the demonstrations (a head at 0 rad, the
+    # fingers of a hand kept flat) still admits what contact does to it (+-5 rad at the default tolerance:
+    # DECO-Sim's flat fingers, pressed on a cap's edge, bend 1.3 rad); 1e7 and 1e12 are still refused.
+    span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, MIN_SPAN)])
     return lo - tolerance * span, hi + tolerance * span
 
 

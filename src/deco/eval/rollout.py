@@ -141,8 +141,9 @@ def run_episodes(
     `batch_size` > 1 runs that many episodes of a worker side by side, each in its own environment and
     policy session (`PolicyRuntime.session()`), and samples the chunks that are due in one forward
     (`deco.runtime.select_actions`): the same episodes, seeds and noise as one at a time, to float rounding,
-    at a fraction of the policy's time. It needs a PolicyRuntime (a scripted expert runs one at a time),
-    and an error in a batched step fails every episode that sampled in it.
+    at a fraction of the policy's time. It needs a PolicyRuntime (a scripted expert runs one at a time). An
+    observation the policy refuses fails its own episode only; an error in the batched forward itself
+    (a non-finite chunk) fails every episode that sampled in it.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
@@ -321,11 +322,26 @@ def _step_together(rollouts: list[_Rollout]) -> None:
     are due are sampled in one forward."""
     from deco.runtime import select_actions
 
+    # An episode whose observation the policy refuses fails alone, at the step where it would fail run
+    # one at a time (a session checks what it observes when its chunk is due), and the others go on.
+    ready, observations = [], []
+    for r in rollouts:
+        obs = r.observation()
+        try:
+            if r.policy.needs_chunk():  # type: ignore[union-attr]
+                r.policy.check_observation(obs)  # type: ignore[union-attr]
+        except Exception as e:
+            r.fail(e)
+            continue
+        ready.append(r)
+        observations.append(obs)
+    if not ready:
+        return
     try:
-        actions = select_actions([r.policy for r in rollouts], [r.observation() for r in rollouts])  # type: ignore[misc]
-    except Exception as e:  # every episode of the step fails: which one's input broke it is not known
-        for r in rollouts:
+        actions = select_actions([r.policy for r in ready], observations)  # type: ignore[misc]
+    except Exception as e:  # every episode of the forward fails: which one's input broke it is not known
+        for r in ready:
             r.fail(e)
         return
-    for r, action in zip(rollouts, actions):
+    for r, action in zip(ready, actions):
         r.act(action)
