@@ -13,8 +13,8 @@ from deco.sim.experts.probe_button import CLASS_FORCE, ProbeButtonExpert
 from deco.sim.robot import home_action
 from deco.sim.tasks.probe_button import CLASSES
 
-# Seeds 0, 1 and 5 draw the classes medium, soft and hard (checked below).
-ONE_PER_CLASS = {0: 1, 1: 0, 5: 2}
+# Seeds 0, 2 and 5 draw the classes soft, medium and hard (checked below).
+ONE_PER_CLASS = {0: 0, 2: 1, 5: 2}
 
 
 def _run(env, expert, seed):

@@ -5,13 +5,13 @@ of the task is the coarse reaching and pressing that the other tasks' policies a
 the test of whether a policy acts on what it feels when acting on it takes no finer control than
 acting on what it sees.
 
-- The sample is a post with a sprung cap. Its stiffness is one of three classes (SAMPLE_STIFFNESS:
+- The sample is a post with a sprung cap, 9 cm square. Its stiffness is one of three classes (SAMPLE_STIFFNESS:
   soft, medium, hard), drawn per episode with equal odds; every sample looks the same.
 - The right hand presses the cap a fixed depth (a position the cameras and joints can aim at; the
   expert presses PROBE_DEPTH). The arm's position servo takes it there whatever the stiffness, so the
   cap moves the same in every class and the cameras see no difference. The pads read the spring's
   force: 1.8, 4.2 or 10.6 N at the expert's depth.
-- A row of three buttons stands in front of the left hand, one per class (green soft, yellow medium,
+- A row of three buttons (4.4 cm caps, 12 cm apart) stands in front of the left hand, one per class (green soft, yellow medium,
   red hard; their order along the row is fixed). The left hand must press the button of the sample's
   class. A wrong button pressed half way down fails the episode at once ("wrong_button").
 
@@ -23,8 +23,13 @@ at rest.
 A policy without touch can only guess: the touch-blind expert (the same script with a fixed button,
 chosen by the sweep) succeeds in about a third of the episodes.
 
-Randomised: the sample's position, the button row's position, the class. Stages: the sample has been
-pressed (its cap down PROBED), the right button has been pressed down (success).
+The targets are large and stay within a centimetre of their places (SAMPLE_X, ROW_X...): the learned
+policies here place a palm 2-5 cm off where the expert does (`pick_place`'s traces; a first design of this
+task, with 7 cm caps and buttons 9 cm apart drawn over 8-10 cm, got its vision base 5 of 100 with half the
+samples never pressed). What this task tests is the decision, not the reach.
+
+Randomised: the sample's position, the button row's position (each within +-1 cm), the class. Stages:
+the sample has been pressed (its cap down PROBED), the right button has been pressed down (success).
 """
 
 from __future__ import annotations
@@ -38,23 +43,23 @@ from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear
 CLASSES = ("soft", "medium", "hard")
 SAMPLE_STIFFNESS = (200.0, 800.0, 2400.0)  # N/m of the sample cap's spring, per class
 PRELOAD = 1.0  # N every cap's spring pushes up with at rest (more than the cap's weight)
-SAMPLE_POST_HALF = (0.03, 0.03, 0.025)
-SAMPLE_CAP_HALF = (0.035, 0.035, 0.006)
+SAMPLE_POST_HALF = (0.035, 0.035, 0.025)
+SAMPLE_CAP_HALF = (0.045, 0.045, 0.006)
 SAMPLE_TRAVEL = 0.012  # m the sample's cap can go down at most (a hard bottom)
 PROBE_DEPTH = 0.004  # m the expert presses the sample's cap
 PROBED = 0.002  # m down that counts the sample as pressed
-SAMPLE_X, SAMPLE_Y = (0.25, 0.33), (-0.17, -0.07)
+SAMPLE_X, SAMPLE_Y = (0.28, 0.30), (-0.13, -0.11)
 
-BUTTON_POST_HALF = (0.018, 0.018, 0.03)
-BUTTON_CAP_HALF = (0.02, 0.02, 0.005)
-BUTTON_SPACING = 0.09  # m between the buttons' centres, along y
+BUTTON_POST_HALF = (0.02, 0.02, 0.03)
+BUTTON_CAP_HALF = (0.022, 0.022, 0.005)
+BUTTON_SPACING = 0.12  # m between the buttons' centres, along y
 BUTTON_TRAVEL = 0.01  # m to the button's hard bottom
 BUTTON_STIFFNESS = 150.0  # N/m of every button's spring
 BUTTON_DOWN = 0.007  # m down that presses a button
 WRONG_DOWN = 0.005  # m down that presses a wrong button
 BUTTON_COLOURS = ("0.2 0.7 0.3 1", "0.85 0.75 0.2 1", "0.8 0.2 0.2 1")
 # The row's middle button; the soft one is nearest the middle of the table (smaller y).
-ROW_X, ROW_Y = (0.26, 0.32), (0.15, 0.19)
+ROW_X, ROW_Y = (0.28, 0.30), (0.16, 0.18)
 
 
 class ProbeButton(Task):
