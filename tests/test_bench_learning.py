@@ -80,6 +80,29 @@ def test_touch_hidden_defaults_to_the_adapters_and_refuses_policies_that_read_no
         Recipe(policies=(PolicySpec("DECO", "debug", 2),), touch_hidden=("DECO",))
 
 
+def test_clamp_state_is_part_of_the_recipe_and_reaches_every_evaluation(tmp_path, monkeypatch):
+    """--clamp-state is recorded in the recipe, and each evaluation's policy clamps the observed state."""
+    import deco.eval.rollout as rollout
+
+    parse = build_parser().parse_args
+    assert make_recipe(parse(["bench", "learning", *TINY])).clamp_state is False
+    recipe = make_recipe(parse(["bench", "learning", *TINY, "--clamp-state"]))
+    assert recipe.clamp_state is True
+    bench = LearningBenchmark(tmp_path, recipe)
+    trained = {"base_checkpoint": None, "checkpoint": "C", "adapter": None}
+    monkeypatch.setattr(bench, "result", lambda cell: trained)
+    seen = {}
+
+    def no_episodes(factory, *args, **kwargs):
+        seen.update(factory.keywords)
+        raise Interrupted
+
+    monkeypatch.setattr(rollout, "run_episodes", no_episodes)
+    with pytest.raises(Interrupted):
+        bench.evaluate("DECO", "lid_press")
+    assert seen["clamp_state"] is True and seen["hide_touch"] is False
+
+
 def test_n_action_steps_is_part_of_the_recipe_and_fits_every_chunk():
     parse = build_parser().parse_args
     assert make_recipe(parse(["bench", "learning", *TINY])).n_action_steps == 4

@@ -1,14 +1,17 @@
-"""The logbook's `probe` and `probe-classes` tables: the learning benchmark on `probe_button` alone.
+"""The logbook's `probe`, `probe-classes` and `probe-first` tables: the learning benchmark on `probe_button`.
 
-    python results/learning-probe/table.py     # writes probe.readme.json and probe-classes.readme.json
+    python results/learning-probe/table.py     # writes the three *.readme.json
     python benchmarks/readme_tables.py probe results/learning-probe/probe.readme.json
     python benchmarks/readme_tables.py probe-classes results/learning-probe/probe-classes.readme.json
+    python benchmarks/readme_tables.py probe-first results/learning-probe/first/probe-first.readme.json
 
-This folder holds runs/probe's cells, evaluation reports and training metrics (60 demonstrations of
-`probe_button` at 2640bd7; DECO, DECO.p on it, DECO.p-blind on it; every policy on the same 100 evaluation
-seeds from 100,000, DECO.p once more with its taxels hidden) and the experts' reports on those seeds.
-`probe` has a row per evaluation with its stages and outcomes; `probe-classes` splits each evaluation by
-the sample's drawn class, which says whether a policy's successes follow what it felt.
+This folder holds runs/probe2's cells, evaluation reports and training metrics (60 demonstrations of
+`probe_button` at ee152ba; DECO, DECO.p on it, DECO.p-blind on it; every policy on the same 100 evaluation
+seeds from 100,000, DECO.p once more with its taxels hidden) and the experts' reports on those seeds;
+first/ the same of runs/probe, on the task's first design (2640bd7: smaller targets drawn over 8-10 cm).
+`probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
+each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
+what it felt.
 """
 
 from __future__ import annotations
@@ -41,17 +44,19 @@ def load(path: Path):
     return module
 
 
-def reports() -> list[tuple[str, Path, str | None]]:
+def reports(home: Path = HERE) -> list[tuple[str, Path, str | None]]:
     """(row label, evaluation report, training cell's policy or None for an expert) of every row that ran."""
-    rows = [(label, path, None) for label, path in EXPERTS]
-    rows += [(label, HERE / "evals" / folder / TASK / "eval_info.json", cell) for label, folder, cell in POLICIES]
+    rows = [(label, home / path.relative_to(HERE), None) for label, path in EXPERTS]
+    rows += [
+        (label, home / "evals" / folder / TASK / "eval_info.json", cell) for label, folder, cell in POLICIES
+    ]
     return [r for r in rows if r[1].is_file()]
 
 
-def params(policy: str | None) -> str:
+def params(home: Path, policy: str | None) -> str:
     if policy is None:
         return ""
-    cell = json.loads((HERE / "cells" / f"train__{policy}.json").read_text())
+    cell = json.loads((home / "cells" / f"train__{policy}.json").read_text())
     return f"{cell['params_trainable']:,}"
 
 
@@ -73,14 +78,22 @@ def by_class(path: Path) -> list[str]:
 
 def main() -> None:
     write = load(HERE.parent / "learning-current" / "table.py").write
-    rows = [
-        {"label": label, "eval_info": str(path.relative_to(HERE)), "extra": {"trainable params": params(cell)}}
-        for label, path, cell in reports()
-    ]
-    write("probe", {"evals": rows, "outcomes": True}, HERE)
+    runs = {"probe": (HERE, ""), "probe-first": (HERE / "first", ", first design")}
+    split = []
+    for name, (home, suffix) in runs.items():
+        rows = [
+            {
+                "label": label,
+                "eval_info": str(path.relative_to(home)),
+                "extra": {"trainable params": params(home, cell)},
+            }
+            for label, path, cell in reports(home)
+        ]
+        write(name, {"evals": rows, "outcomes": True}, home)
+        split += [[label + suffix, *by_class(path)] for label, path, _ in reports(home)]
     columns = ["policy", *(f"{c} samples" for c in CLASSES), "failures"]
-    split = [[label, *by_class(path)] for label, path, _ in reports()]
-    write("probe-classes", {"columns": columns, "align": ["left", "right", "right", "right", "left"], "rows": split}, HERE)
+    align = ["left", "right", "right", "right", "left"]
+    write("probe-classes", {"columns": columns, "align": align, "rows": split}, HERE)
 
 
 if __name__ == "__main__":

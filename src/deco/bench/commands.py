@@ -170,6 +170,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="episodes an evaluation runs side by side, the chunks that are due sampled in one forward "
         "(default 8; 1 runs them one at a time; the episodes, seeds and noise are the same)",
     )
+    p.add_argument(
+        "--clamp-state",
+        action="store_true",
+        help="evaluations clamp the observed state to the demonstrations' per-joint [min, max] before the "
+        "network sees it (as deco eval --clamp-state): for tasks whose demonstrations barely move a joint",
+    )
     p.set_defaults(func=_learning)
 
 
@@ -203,6 +209,8 @@ def make_recipe(args: argparse.Namespace):
             changes[key] = getattr(args, key)
     if args.image_size:
         changes["image_size"] = tuple(args.image_size)
+    if args.clamp_state:
+        changes["clamp_state"] = True
     return replace(recipe, **changes)
 
 

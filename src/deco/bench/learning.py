@@ -99,6 +99,11 @@ class Recipe:
     # this per episode: 0 takes over at the first touch, more lets the policy's own pushes, lift-offs and
     # returns come first
     takeover_delay: int = 0
+    # Evaluations clamp the observed state to the demonstrations' per-joint [min, max] before the network
+    # sees it (PolicyRuntime's clamp_state). Where a joint barely moved in the demonstrations (fingers kept
+    # flat: a std of 1e-4 rad) a policy's contact that bends it 0.01 rad reaches the network 100 stds out;
+    # clamped, it reads as the most the demonstrations showed. False: the state as observed.
+    clamp_state: bool = False
 
     def __post_init__(self) -> None:
         from deco.config import get_preset
@@ -471,6 +476,7 @@ class LearningBenchmark:
             adapter,
             n_action_steps=self.recipe.n_action_steps,
             hide_touch=hide_touch,
+            clamp_state=self.recipe.clamp_state,
         )
         out = self.eval_dir(name, task, hide_touch)
         results = run_episodes(
@@ -489,6 +495,7 @@ class LearningBenchmark:
             "adapter": adapter,
             "batch": self.eval_batch,
             "hide_touch": hide_touch,
+            "clamp_state": self.recipe.clamp_state,
         }
         write_report(results, out, task=task, extra=extra)
         summary = {k: v for k, v in summarize(results, task).items() if k != "table"}
