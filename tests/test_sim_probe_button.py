@@ -58,6 +58,7 @@ def test_a_fixed_button_succeeds_on_its_own_class_and_fails_at_once_on_the_other
     for seed, cls in ONE_PER_CLASS.items():
         for button in range(len(CLASSES)):
             info = _run(env, make_expert(env, blind={"button": float(button)}), seed)
+            assert env.task.measures(env.model, env.data)["first_button"] == button
             if button == cls:
                 assert info["success"], (seed, button, info)
             else:

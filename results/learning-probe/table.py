@@ -27,12 +27,14 @@ EXPERTS = [
     ("touch expert", HERE / "experts" / "expert_probe_button" / "eval_info.json"),
     ("touch-blind expert", HERE / "experts" / "blind_probe_button" / "eval_info.json"),
 ]
-# row label, the benchmark's evaluation folder (under evals/), its training cell's policy
+# row label, the evaluation folder (under the run's folder), its training cell's policy; unclamped/: the
+# evaluation before --clamp-state (the same checkpoint, the observed state as it came)
 POLICIES = [
-    ("DECO", "DECO", "DECO"),
-    ("DECO.p", "DECO.p", "DECO.p"),
-    ("DECO.p, touch hidden", "DECO.p-touch-hidden", "DECO.p"),
-    ("DECO.p-blind", "DECO.p-blind", "DECO.p-blind"),
+    ("DECO", "evals/DECO", "DECO"),
+    ("DECO.p", "evals/DECO.p", "DECO.p"),
+    ("DECO.p, touch hidden", "evals/DECO.p-touch-hidden", "DECO.p"),
+    ("DECO.p-blind", "evals/DECO.p-blind", "DECO.p-blind"),
+    ("DECO, state not clamped", "unclamped/evals/DECO", "DECO"),
 ]
 
 
@@ -47,9 +49,7 @@ def load(path: Path):
 def reports(home: Path = HERE) -> list[tuple[str, Path, str | None]]:
     """(row label, evaluation report, training cell's policy or None for an expert) of every row that ran."""
     rows = [(label, home / path.relative_to(HERE), None) for label, path in EXPERTS]
-    rows += [
-        (label, home / "evals" / folder / TASK / "eval_info.json", cell) for label, folder, cell in POLICIES
-    ]
+    rows += [(label, home / folder / TASK / "eval_info.json", cell) for label, folder, cell in POLICIES]
     return [r for r in rows if r[1].is_file()]
 
 

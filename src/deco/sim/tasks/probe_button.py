@@ -139,6 +139,7 @@ class ProbeButton(Task):
         self.deepest_probe = 0.0
         self.peak_force = 0.0
         self._down_steps = 0
+        self.first_button = -1
 
     def drawn(self, model: mujoco.MjModel) -> dict[str, float]:
         sx, sy = model.body_pos[self.sample][:2]
@@ -152,7 +153,13 @@ class ProbeButton(Task):
         }
 
     def measures(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
-        return {"deepest_probe": self.deepest_probe, "peak_probe_force": self.peak_force}
+        # first_button: the class of the first button pressed WRONG_DOWN deep (-1: none yet), right or wrong:
+        # set beside the drawn class, which button a policy went for.
+        return {
+            "deepest_probe": self.deepest_probe,
+            "peak_probe_force": self.peak_force,
+            "first_button": float(self.first_button),
+        }
 
     def probe_depth(self, data: mujoco.MjData) -> float:
         return max(0.0, -float(data.qpos[self.sample_qadr]))
@@ -179,7 +186,10 @@ class ProbeButton(Task):
             self.probed = True
             self.peak_force = max(self.peak_force, self.probe_force(data))
         for i in range(len(CLASSES)):
-            if i != self.stiffness_class and self.button_depth(data, i) >= WRONG_DOWN:
+            down = self.button_depth(data, i) >= WRONG_DOWN
+            if down and self.first_button < 0:
+                self.first_button = i
+            if down and i != self.stiffness_class:
                 self.wrong = True
         right = self.button_depth(data, self.stiffness_class) >= BUTTON_DOWN
         self._down_steps = self._down_steps + 1 if right else 0
