@@ -25,15 +25,18 @@ from pathlib import Path
 HERE = Path(__file__).parent
 SLAM = HERE.parent / "pad-levels" / "slam"
 NOW = HERE.parent / "learning-drag-goal"
+PROBE = HERE.parent / "learning-probe"
 # "pick_place@now": pick_place at this commit's design (each palm aimed at the middle of its grasp window, the
 # plate dragged to a place on the table), from results/learning-drag-goal/; "pick_place" is 4dae5dc's design,
 # on which every policy ran. A mean over the three tasks with each.
-TASKS = ("pick_place", "pick_place@now", "lid_press", "plug_insert")
+TASKS = ("pick_place", "pick_place@now", "lid_press", "plug_insert", "probe_button")
 MEANS = {
     "mean, 4dae5dc's `pick_place`": ("pick_place", "lid_press", "plug_insert"),
     "mean, this commit's": ("pick_place@now", "lid_press", "plug_insert"),
 }
 HEADINGS = {"pick_place": "`pick_place` at 4dae5dc", "pick_place@now": "`pick_place` at this commit"}
+# probe_button: results/learning-probe/'s run (the task alone, the state clamped; its 16-action rows are the
+# logbook's); the means stay over the three tasks every policy ran
 # row label, the benchmark's evaluation folder name (None for a scripted expert), its training cell
 POLICIES = [
     ("DECO", "DECO", "DECO"),
@@ -53,7 +56,7 @@ POLICIES = [
 def report(task: str, policy: str) -> Path:
     if task == "pick_place@now":
         return NOW / "evals" / policy / "pick_place" / "eval_info.json"
-    folder = SLAM / "plain" if task == "plug_insert" else HERE
+    folder = {"plug_insert": SLAM / "plain", "probe_button": PROBE}.get(task, HERE)
     return folder / "evals" / policy / task / "eval_info.json"
 
 
@@ -62,6 +65,8 @@ def expert_report(task: str, blind: bool) -> Path | None:
         return None if blind else NOW / "experts" / "expert_pick_place" / "eval_info.json"
     if task == "plug_insert":
         return SLAM / "experts" / ("blind" if blind else "expert") / "eval_info.json"
+    if task == "probe_button":
+        return PROBE / "experts" / f"{'blind' if blind else 'expert'}_{task}" / "eval_info.json"
     if blind and task == "pick_place":
         return None  # its expert reads no touch: the touch-blind expert is the expert itself
     return HERE / "experts" / f"{'blind' if blind else 'expert'}_{task}" / "eval_info.json"

@@ -27,14 +27,21 @@ EXPERTS = [
     ("touch expert", HERE / "experts" / "expert_probe_button" / "eval_info.json"),
     ("touch-blind expert", HERE / "experts" / "blind_probe_button" / "eval_info.json"),
 ]
-# row label, the evaluation folder (under the run's folder), its training cell's policy; unclamped/: the
-# evaluation before --clamp-state (the same checkpoint, the observed state as it came)
+# row label, the evaluation folder (under the run's folder), its training cell's policy. unclamped/: the
+# evaluation before --clamp-state (the same checkpoint, the observed state as it came); n16/: the same
+# checkpoints by `deco eval --n-action-steps 16 --clamp-state` on the evaluation seeds; fresh/: the same on
+# 100 seeds from 500,000, which no other run used
 POLICIES = [
     ("DECO", "evals/DECO", "DECO"),
     ("DECO.p", "evals/DECO.p", "DECO.p"),
     ("DECO.p, touch hidden", "evals/DECO.p-touch-hidden", "DECO.p"),
     ("DECO.p-blind", "evals/DECO.p-blind", "DECO.p-blind"),
     ("DECO, state not clamped", "unclamped/evals/DECO", "DECO"),
+    ("DECO, 16 actions per chunk", "n16/DECO", "DECO"),
+    ("DECO.p, 16 actions per chunk", "n16/DECO.p", "DECO.p"),
+    ("DECO.p, 16 actions per chunk, touch hidden", "n16/DECO.p-touch-hidden", "DECO.p"),
+    ("DECO, 16 actions per chunk, seeds from 500,000", "fresh/DECO", "DECO"),
+    ("DECO.p, 16 actions per chunk, seeds from 500,000", "fresh/DECO.p", "DECO.p"),
 ]
 
 
