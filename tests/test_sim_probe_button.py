@@ -12,18 +12,10 @@ from deco.sim.experts.base import hand_force
 from deco.sim.experts.probe_button import CLASS_FORCE, ProbeButtonExpert
 from deco.sim.robot import home_action
 from deco.sim.tasks.probe_button import CLASSES
+from test_sim_tasks import _rollout
 
 # Seeds 0, 2 and 5 draw the classes soft, medium and hard (checked below).
 ONE_PER_CLASS = {0: 0, 2: 1, 5: 2}
-
-
-def _run(env, expert, seed):
-    obs, info = env.reset(seed=seed)
-    expert.reset()
-    while True:
-        obs, _, terminated, truncated, info = env.step(expert.select_action(obs))
-        if terminated or truncated:
-            return info
 
 
 def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch):
@@ -45,7 +37,7 @@ def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch
 
     monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
     for seed, cls in ONE_PER_CLASS.items():
-        info = _run(env, make_expert(env), seed)
+        info = _rollout(env, make_expert(env), seed)
         assert env.task.stiffness_class == cls and info["success"], (seed, info)
     force, depth, palm_z = (np.array([seen[c][i] for c in range(len(CLASSES))]) for i in range(3))
     assert np.all(force[1:] > 2 * force[:-1]), force
@@ -57,7 +49,7 @@ def test_a_fixed_button_succeeds_on_its_own_class_and_fails_at_once_on_the_other
     env = DecoSimEnv("probe_button", render=False)
     for seed, cls in ONE_PER_CLASS.items():
         for button in range(len(CLASSES)):
-            info = _run(env, make_expert(env, blind={"button": float(button)}), seed)
+            info = _rollout(env, make_expert(env, blind={"button": float(button)}), seed)
             assert env.task.measures(env.model, env.data)["first_button"] == button
             if button == cls:
                 assert info["success"], (seed, button, info)
@@ -68,10 +60,10 @@ def test_a_fixed_button_succeeds_on_its_own_class_and_fails_at_once_on_the_other
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_class_changes_nothing_but_the_spring(seed):
-    """Drawn alike, the scenes of two classes render alike at rest: the class is in the cap's spring only,
-    whose preload is the same in every class."""
+    """Drawn alike, the scenes of two classes stand and render alike at rest: the class is in the cap's
+    spring only, whose preload is the same in every class (without it the soft cap sags 2 mm more)."""
 
-    def frames(stiffer: float) -> list[np.ndarray]:
+    def at_rest(stiffer: float) -> tuple[float, list[np.ndarray]]:
         with DecoSimEnv("probe_button", render=True, image_size=(48, 64)) as env:
             env.reset(seed=seed)
             task = env.task
@@ -79,7 +71,10 @@ def test_the_class_changes_nothing_but_the_spring(seed):
             env.model.qpos_spring[task.sample_qadr] /= stiffer
             for _ in range(3):
                 obs, *_ = env.step(home_action())
-            return [obs[k] for k in ("observation.images.left", "observation.images.right")]
+            views = [obs[k] for k in ("observation.images.left", "observation.images.right")]
+            return task.probe_depth(env.data), views
 
-    for a, b in zip(frames(1.0), frames(12.0)):
+    (soft_depth, soft), (hard_depth, hard) = at_rest(1.0), at_rest(12.0)
+    assert soft_depth == pytest.approx(hard_depth, abs=1e-5)
+    for a, b in zip(soft, hard):
         assert np.array_equal(a, b)

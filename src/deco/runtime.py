@@ -104,8 +104,8 @@ def state_bounds(
         return None
     lo, hi = found
     # At least MIN_SPAN per dimension: a joint that never moved in the demonstrations (a head at 0 rad, the
-    # fingers of a hand kept flat) still admits what contact does to it (+-5 rad at the default tolerance:
-    # DECO-Sim's flat fingers, pressed on a cap's edge, bend 1.3 rad); 1e7 and 1e12 are still refused.
+    # fingers of a hand kept flat) still admits what contact does to it (+-5 rad at the default tolerance;
+    # contact bent DECO-Sim's flat fingers 1.2-1.3 rad in probe_button); 1e7 and 1e12 are still refused.
     span = np.maximum.reduce([hi - lo, np.abs(lo), np.abs(hi), np.full(dim, MIN_SPAN)])
     return lo - tolerance * span, hi + tolerance * span
 

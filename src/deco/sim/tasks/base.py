@@ -138,6 +138,13 @@ def subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
     return out
 
 
+def robot_bodies(model: mujoco.MjModel) -> set[int]:
+    """Both hands' bodies (palms, fingers, pads): what a task's objects must start clear of."""
+    return subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
+        model, body_id(model, "left_hand")
+    )
+
+
 def place_clear(
     model: mujoco.MjModel,
     data: mujoco.MjData,

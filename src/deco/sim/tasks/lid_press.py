@@ -43,6 +43,7 @@ from deco.sim.tasks.base import (
     joint_id,
     lower_limit_force,
     place_clear,
+    robot_bodies,
     subtree_bodies,
     touching,
 )
@@ -110,9 +111,7 @@ class LidPress(Task):
         self.range = model.jnt_range[self.joint].copy()
         self.stop = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "lid_stop")
         self.hand = subtree_bodies(model, body_id(model, "right_hand"))
-        self.robot = subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
-            model, body_id(model, "left_hand")
-        )
+        self.robot = robot_bodies(model)
         self.palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:

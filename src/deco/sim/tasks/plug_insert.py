@@ -44,6 +44,7 @@ from deco.sim.tasks.base import (
     contact_force,
     joint_id,
     place_clear,
+    robot_bodies,
     subtree_bodies,
     touching,
 )
@@ -132,9 +133,7 @@ class PlugInsert(Task):
         self.dadr = model.jnt_dofadr[self.joint]
         self.cap = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "plug_cap")
         self.hand = subtree_bodies(model, body_id(model, "right_hand"))
-        self.robot = subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
-            model, body_id(model, "left_hand")
-        )
+        self.robot = robot_bodies(model)
         self.palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:

@@ -38,7 +38,7 @@ import mujoco
 import numpy as np
 
 from deco.sim.robot import WORLD_COLLISION, fmt_vec
-from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, subtree_bodies
+from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, robot_bodies
 
 CLASSES = ("soft", "medium", "hard")
 SAMPLE_STIFFNESS = (200.0, 800.0, 2400.0)  # N/m of the sample cap's spring, per class
@@ -123,9 +123,7 @@ class ProbeButton(Task):
         self.button_qadr = [
             int(model.jnt_qposadr[joint_id(model, f"button{i}")]) for i in range(len(CLASSES))
         ]
-        self.robot = subtree_bodies(model, body_id(model, "right_hand")) | subtree_bodies(
-            model, body_id(model, "left_hand")
-        )
+        self.robot = robot_bodies(model)
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         place_clear(model, data, rng, self.sample, SAMPLE_X, SAMPLE_Y, self.robot)
