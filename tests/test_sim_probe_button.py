@@ -78,3 +78,28 @@ def test_the_class_changes_nothing_but_the_spring(seed):
     assert soft_depth == pytest.approx(hard_depth, abs=1e-5)
     for a, b in zip(soft, hard):
         assert np.array_equal(a, b)
+
+
+def test_the_left_hand_leaves_for_its_button_at_once(monkeypatch):
+    """A policy re-plans every few control steps: a wait after the read, or a slow start, looks the same
+    in every class, and the policies stalled there (results/learning-probe). Four steps after the read
+    the left palm has covered 2 cm towards its button (0.4-0.7 cm with the reads held 4 steps and a
+    minimum-jerk start)."""
+    env = DecoSimEnv("probe_button", render=False)
+    palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "left_palm")
+    read: dict[str, object] = {}
+    choose = ProbeButtonExpert._choose
+
+    def spy(self):
+        read["step"], read["palm"] = self.env.steps, self.env.data.site_xpos[palm].copy()
+        return choose(self)
+
+    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+    for seed in ONE_PER_CLASS:
+        expert = make_expert(env)
+        obs, _ = env.reset(seed=seed)
+        expert.reset()
+        while "step" not in read or env.steps < read["step"] + 4:
+            obs, *_ = env.step(expert.select_action(obs))
+        assert np.linalg.norm(env.data.site_xpos[palm] - read["palm"]) > 0.02, seed
+        read.clear()

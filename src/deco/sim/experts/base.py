@@ -11,7 +11,7 @@ minimum-jerk motion of both palms and hands; `select_action` advances the genera
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any, ClassVar, Protocol
 
 import mujoco
@@ -58,6 +58,11 @@ def hand_closed(fingers: float = 1.45, thumb: float = 0.7, rotation: float = 2.1
 
 def min_jerk(s: float) -> float:
     return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+def ease_out(s: float) -> float:
+    """Full speed at once, slowing to rest at the goal: the first step already says where the motion goes."""
+    return 1.0 - (1.0 - s) ** 2
 
 
 def rotation_about_z(angle: float) -> np.ndarray:
@@ -165,14 +170,16 @@ class ScriptedExpert:
         right: tuple[np.ndarray, np.ndarray] | None = None,
         left_hand: np.ndarray | None = None,
         right_hand: np.ndarray | None = None,
+        profile: Callable[[float], float] = min_jerk,
     ) -> Iterator[np.ndarray]:
-        """Minimum-jerk motion of the palms to (position, rotation) targets and hands to postures."""
+        """Motion of the palms to (position, rotation) targets and hands to postures, along `profile`
+        (the share of the way covered at each share of the time; minimum jerk unless told)."""
         goals = {"left": left, "right": right}
         hands = {"left": left_hand, "right": right_hand}
         start_pose = dict(self.pose)
         start_hand = {k: v.copy() for k, v in self.hand.items()}
         for k in range(1, steps + 1):
-            s = min_jerk(k / steps)
+            s = profile(k / steps)
             for side in ("left", "right"):
                 if goals[side] is not None:
                     (p0, r0), (p1, r1) = start_pose[side], goals[side]

@@ -12,7 +12,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, hand_force
+from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, ease_out, hand_force
 from deco.sim.tasks.probe_button import BUTTON_DOWN, PROBE_DEPTH, ProbeButton
 
 # Pad readings (N) between the classes' forces at PROBE_DEPTH, 1.8 / 4.2 / 10.6 N on the spring (the pads
@@ -20,7 +20,7 @@ from deco.sim.tasks.probe_button import BUTTON_DOWN, PROBE_DEPTH, ProbeButton
 CLASS_FORCE = (2.8, 6.5)
 PROBE_STEP = 0.0008  # m per control step while pressing the sample
 PRESS_STEP = 0.001  # m per control step while pressing a button
-READ_STEPS = 4  # control steps held on the sample before reading it
+READ_STEPS = 1  # control steps held on the sample before reading it
 WAIT_BEHIND = 0.1  # m behind the button row where the left hand waits while the right probes
 TOUCH_ABOVE = 0.012  # palm site this far above a top face: just touching it
 
@@ -56,7 +56,9 @@ class ProbeButtonExpert(ScriptedExpert):
         button = self._choose()
         top = task.button_top(d, button).copy()
         above = np.array([top[0] - 0.01, top[1], top[2] + 0.05])
-        yield from self.move(18, left=(above, PALM_DOWN))
+        # Off at full speed: the frame after the read already shows which button, so a policy that
+        # re-plans every few steps carries on towards it instead of waiting at the row.
+        yield from self.move(18, left=(above, PALM_DOWN), profile=ease_out)
         press = above.copy()
         press[2] = top[2] + TOUCH_ABOVE
         yield from self.move(10, left=(press, PALM_DOWN))
