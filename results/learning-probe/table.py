@@ -4,11 +4,16 @@
     python benchmarks/readme_tables.py probe results/learning-probe/probe.readme.json
     python benchmarks/readme_tables.py probe-classes results/learning-probe/probe-classes.readme.json
     python benchmarks/readme_tables.py probe-first results/learning-probe/first/probe-first.readme.json
+    python benchmarks/readme_tables.py probe-third results/learning-probe/third/probe-third.readme.json
+    python benchmarks/readme_tables.py probe-decision results/learning-probe/third/probe-decision.readme.json
 
 This folder holds runs/probe2's cells, evaluation reports and training metrics (60 demonstrations of
 `probe_button` at ee152ba; DECO, DECO.p on it, DECO.p-blind on it; every policy on the same 100 evaluation
 seeds from 100,000, DECO.p once more with its taxels hidden) and the experts' reports on those seeds;
-first/ the same of runs/probe, on the task's first design (2640bd7: smaller targets drawn over 8-10 cm).
+first/ the same of runs/probe, on the task's first design (2640bd7: smaller targets drawn over 8-10 cm);
+third/ of runs/probe3, at the third (d3e0bef: the left hand leaves for its button at once after the read),
+with decision/: `decision.py`'s reports, which button each policy's chunks head for from the expert's own
+state at its decision.
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
 what it felt.
@@ -43,6 +48,10 @@ POLICIES = [
     ("DECO, 16 actions per chunk, seeds from 500,000", "fresh/DECO", "DECO"),
     ("DECO.p, 16 actions per chunk, seeds from 500,000", "fresh/DECO.p", "DECO.p"),
 ]
+
+
+# `decision.py`'s reports under third/decision/: row label, report name
+DECISIONS = [("DECO", "DECO"), ("DECO.p", "DECO.p"), ("DECO.p, touch hidden", "DECO.p-touch-hidden")]
 
 
 def load(path: Path):
@@ -85,7 +94,11 @@ def by_class(path: Path) -> list[str]:
 
 def main() -> None:
     write = load(HERE.parent / "learning-current" / "table.py").write
-    runs = {"probe": (HERE, ""), "probe-first": (HERE / "first", ", first design")}
+    runs = {
+        "probe": (HERE, ""),
+        "probe-first": (HERE / "first", ", first design"),
+        "probe-third": (HERE / "third", ", third design"),
+    }
     split = []
     for name, (home, suffix) in runs.items():
         rows = [
@@ -101,6 +114,22 @@ def main() -> None:
     columns = ["policy", *(f"{c} samples" for c in CLASSES), "failures"]
     align = ["left", "right", "right", "right", "left"]
     write("probe-classes", {"columns": columns, "align": align, "rows": split}, HERE)
+    write("probe-decision", decisions(HERE / "third"), HERE / "third")
+
+
+def decisions(home: Path) -> dict:
+    """`decision.py`'s reports as rows: per drawn class, the share of chunks heading for each button."""
+    rows = []
+    for label, name in DECISIONS:
+        path = home / "decision" / f"{name}.json"
+        if not path.is_file():
+            continue
+        summary = json.loads(path.read_text())["summary"]
+        for c, counts in enumerate(summary["confusion_class_by_choice"]):
+            rows.append([label if c == 0 else "", CLASSES[c], *(f"{k}/{sum(counts)}" for k in counts)])
+        rows.append(["", "right button", summary["right_button"], "", "", ""])
+    columns = ["policy", "drawn class", "soft button", "medium button", "hard button", "waits"]
+    return {"columns": columns, "align": ["left", "left", "right", "right", "right", "right"], "rows": rows}
 
 
 if __name__ == "__main__":
