@@ -10,7 +10,10 @@ acting on what it sees.
 - The right hand presses the cap a fixed depth (a position the cameras and joints can aim at; the
   expert presses PROBE_DEPTH). The arm's position servo takes it there whatever the stiffness, so the
   cap moves the same in every class and the cameras see no difference. The pads read the spring's
-  force: 1.8, 4.2 or 10.6 N at the expert's depth.
+  force: 0.95, 5.2 or 21 N at the expert's depth. The classes lie 5x apart (their first design's 3x, 200 /
+  800 / 2400 N/m, until d3e0bef), so a press 2 mm short of the expert's still reads its class: a learned
+  right hand's press wavered between 1.5 and 4 mm (results/learning-probe/third/), and a hard sample
+  pressed 2.5 mm read as a medium one pressed 4.
 - A row of three buttons (4.4 cm caps, 12 cm apart) stands in front of the left hand, one per class (green soft, yellow medium,
   red hard; their order along the row is fixed). The left hand must press the button of the sample's
   class. A wrong button pressed half way down fails the episode at once ("wrong_button").
@@ -41,7 +44,7 @@ from deco.sim.robot import WORLD_COLLISION, fmt_vec
 from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, robot_bodies
 
 CLASSES = ("soft", "medium", "hard")
-SAMPLE_STIFFNESS = (200.0, 800.0, 2400.0)  # N/m of the sample cap's spring, per class
+SAMPLE_STIFFNESS = (100.0, 1000.0, 5000.0)  # N/m of the sample cap's spring, per class (see above)
 PRELOAD = 1.0  # N every cap's spring pushes up with at rest (more than the cap's weight)
 SAMPLE_POST_HALF = (0.035, 0.035, 0.025)
 SAMPLE_CAP_HALF = (0.045, 0.045, 0.006)
@@ -65,7 +68,7 @@ ROW_X, ROW_Y = (0.28, 0.30), (0.16, 0.18)
 class ProbeButton(Task):
     name = "probe_button"
     task_index = 3
-    max_steps = 180
+    max_steps = 240  # twice the expert's 124 (180 until d3e0bef, where a hesitant learned press timed out)
     stages = ("probed", "pressed")
     description = "press the sample with the right hand, then the button of its stiffness with the left"
     touch = "strong"
