@@ -20,7 +20,8 @@ ONE_PER_CLASS = {0: 0, 2: 1, 5: 2}
 
 def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch):
     """At the moment the expert decides, the pads' force differs between the classes by more than twice,
-    while the sample's cap (what the cameras see) lies within 1 mm and the measured palm within 0.5 mm."""
+    while the sample's cap (what the cameras see) lies within 1 mm and the measured palm within 1 mm (0.5
+    at a13652e's successor; a camera pixel spans several millimetres)."""
     env = DecoSimEnv("probe_button", render=False)
     palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
     seen: dict[int, tuple[float, float, float]] = {}
@@ -42,7 +43,38 @@ def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch
     force, depth, palm_z = (np.array([seen[c][i] for c in range(len(CLASSES))]) for i in range(3))
     assert np.all(force[1:] > 2 * force[:-1]), force
     assert force[0] < CLASS_FORCE[0] < force[1] < CLASS_FORCE[1] < force[2]
-    assert np.ptp(depth) < 1e-3 and np.ptp(palm_z) < 5e-4, (depth, palm_z)
+    assert np.ptp(depth) < 1e-3 and np.ptp(palm_z) < 1e-3, (depth, palm_z)
+
+
+def test_the_joints_barely_tell_the_class(monkeypatch):
+    """The load bends the right arm a little under its position servo, most at the wrist. At the read, the
+    class means of every measured joint lie within 3.3 of its spread within a class (over the draws of the
+    targets' places): 2.9 at this design (10 mrad at the wrist, whose spread is 3.5 mrad); 3.7 at 200 /
+    800 / 2400 N/m with a 1 N preload, 7 at 100 / 1000 / 5000, where a vision-only policy chose the hard
+    button for half the hard samples (the logbook's `probe_button` sections)."""
+    env = DecoSimEnv("probe_button", render=False)
+    states: dict[int, list[np.ndarray]] = {}
+    choose = ProbeButtonExpert._choose
+
+    def spy(self):
+        states.setdefault(self.env.task.stiffness_class, []).append(np.asarray(self.obs["observation.state"]))
+        return choose(self)
+
+    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+    for seed in range(30):
+        expert = make_expert(env)
+        obs, _ = env.reset(seed=seed)
+        expert.reset()
+        n = sum(map(len, states.values()))
+        while sum(map(len, states.values())) == n:
+            obs, *_ = env.step(expert.select_action(obs))
+    means = np.stack([np.mean(states[c], axis=0) for c in range(len(CLASSES))])
+    spread = np.mean([np.std(states[c], axis=0) for c in range(len(CLASSES))], axis=0)
+    # the flat hands' joints and the head's move by microradians (1e-6 between the classes): nothing a
+    # network sees after normalising by the demonstrations' spread (1e-4) or an encoder resolves
+    moving = spread > 1e-3
+    z = np.ptp(means, axis=0)[moving] / spread[moving]
+    assert z.max() < 3.3, z.round(2)
 
 
 def test_a_fixed_button_succeeds_on_its_own_class_and_fails_at_once_on_the_others():

@@ -15,10 +15,9 @@ import numpy as np
 from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, ease_out, hand_force
 from deco.sim.tasks.probe_button import BUTTON_DOWN, PROBE_DEPTH, ProbeButton
 
-# Pad readings (N) between the classes' forces at the read (their geometric means): the pads read 0.95 / 5.2 /
-# 21.4 N there (seeds 0-29), the springs 1.4 / 5.2 / 22 N (the soft pads read less: part of the load rests on
-# unsensed links).
-CLASS_FORCE = (2.2, 10.5)
+# Pad readings (N) between the classes' forces at the read (their geometric means): the pads read 0.22 / 1.33 /
+# 5.4 N there (seeds 0-29).
+CLASS_FORCE = (0.54, 2.68)
 PROBE_STEP = 0.0008  # m per control step while pressing the sample
 PRESS_STEP = 0.001  # m per control step while pressing a button
 READ_STEPS = 1  # control steps held on the sample before reading it

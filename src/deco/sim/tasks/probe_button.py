@@ -10,10 +10,14 @@ acting on what it sees.
 - The right hand presses the cap a fixed depth (a position the cameras and joints can aim at; the
   expert presses PROBE_DEPTH). The arm's position servo takes it there whatever the stiffness, so the
   cap moves the same in every class and the cameras see no difference. The pads read the spring's
-  force: 0.95, 5.2 or 21 N at the expert's depth. The classes lie 5x apart (their first design's 3x, 200 /
-  800 / 2400 N/m, until d3e0bef), so a press 2 mm short of the expert's still reads its class: a learned
-  right hand's press wavered between 1.5 and 4 mm (results/learning-probe/third/), and a hard sample
-  pressed 2.5 mm read as a medium one pressed 4.
+  force: 0.22, 1.33 or 5.4 N at the expert's read. The classes lie 4-6x apart (3x, 200 / 800 / 2400
+  N/m, until d3e0bef), so a press 2 mm short of the expert's still reads its class: a learned right
+  hand's press wavered between 1.5 and 4 mm (the logbook), and a hard sample pressed 2.5 mm read as a
+  medium one pressed 4. The forces are small because the load bends the arm under its position servo,
+  most at the wrist: 21 N on the hard sample (at 5000 N/m) moved the wrist 25 mrad, 7 times its spread
+  over the draws, and a vision-only policy trained there headed for the hard button on half the hard
+  samples; at 5.4 N it moves 10 mrad,
+  2.9 times (tests/test_sim_probe_button.py).
 - A row of three buttons (4.4 cm caps, 12 cm apart) stands in front of the left hand, one per class (green soft, yellow medium,
   red hard; their order along the row is fixed). The left hand must press the button of the sample's
   class. A wrong button pressed half way down fails the episode at once ("wrong_button").
@@ -44,8 +48,9 @@ from deco.sim.robot import WORLD_COLLISION, fmt_vec
 from deco.sim.tasks.base import Task, TaskStatus, body_id, joint_id, place_clear, robot_bodies
 
 CLASSES = ("soft", "medium", "hard")
-SAMPLE_STIFFNESS = (100.0, 1000.0, 5000.0)  # N/m of the sample cap's spring, per class (see above)
-PRELOAD = 1.0  # N every cap's spring pushes up with at rest (more than the cap's weight)
+SAMPLE_STIFFNESS = (25.0, 250.0, 1200.0)  # N/m of the sample cap's spring, per class (see above)
+CAP_MASS = 0.01  # kg of every cap (the sample's and the buttons')
+PRELOAD = 0.2  # N every cap's spring pushes up with at rest (twice the cap's weight, CAP_MASS)
 SAMPLE_POST_HALF = (0.035, 0.035, 0.025)
 SAMPLE_CAP_HALF = (0.045, 0.045, 0.006)
 SAMPLE_TRAVEL = 0.012  # m the sample's cap can go down at most (a hard bottom)
@@ -68,7 +73,7 @@ ROW_X, ROW_Y = (0.28, 0.30), (0.16, 0.18)
 class ProbeButton(Task):
     name = "probe_button"
     task_index = 3
-    max_steps = 240  # twice the expert's 124 (180 until d3e0bef, where a hesitant learned press timed out)
+    max_steps = 240  # twice the expert's 124 (180 until d3e0bef, where hesitant learned presses timed out)
     stages = ("probed", "pressed")
     description = "press the sample with the right hand, then the button of its stiffness with the left"
     touch = "strong"
@@ -105,7 +110,7 @@ class ProbeButton(Task):
       <body name="{name}_cap" pos="0 0 {cap_z:.6g}">
         <joint name="{name}" type="slide" axis="0 0 1" range="{-travel:g} 0" stiffness="{stiffness:g}"
                springref="{PRELOAD / stiffness:.6g}" damping="2" armature="0.01" solreflimit="0.004 1"/>
-        <geom name="{name}_cap" type="box" size="{fmt_vec(cap)}" rgba="{rgba}" mass="0.05"
+        <geom name="{name}_cap" type="box" size="{fmt_vec(cap)}" rgba="{rgba}" mass="{CAP_MASS}"
               friction="1.0 0.01 0.001" {WORLD_COLLISION}/>
       </body>
     </body>"""
