@@ -5,15 +5,17 @@
     python benchmarks/readme_tables.py probe-classes results/learning-probe/probe-classes.readme.json
     python benchmarks/readme_tables.py probe-first results/learning-probe/first/probe-first.readme.json
     python benchmarks/readme_tables.py probe-third results/learning-probe/third/probe-third.readme.json
-    python benchmarks/readme_tables.py probe-decision results/learning-probe/third/probe-decision.readme.json
+    python benchmarks/readme_tables.py probe-fifth results/learning-probe/fifth/probe-fifth.readme.json
+    python benchmarks/readme_tables.py probe-decision results/learning-probe/probe-decision.readme.json
 
 This folder holds runs/probe2's cells, evaluation reports and training metrics (60 demonstrations of
 `probe_button` at ee152ba; DECO, DECO.p on it, DECO.p-blind on it; every policy on the same 100 evaluation
 seeds from 100,000, DECO.p once more with its taxels hidden) and the experts' reports on those seeds;
 first/ the same of runs/probe, on the task's first design (2640bd7: smaller targets drawn over 8-10 cm);
-third/ of runs/probe3, at the third (d3e0bef: the left hand leaves for its button at once after the read),
-with decision/: `decision.py`'s reports, which button each policy's chunks head for from the expert's own
-state at its decision.
+third/ of runs/probe3, at the third (d3e0bef: the left hand leaves for its button at once after the read);
+fourth/ of runs/probe4 (a13652e: the classes 5x apart at up to 21 N; stopped after its vision base);
+fifth/ of runs/probe5 (5985599: the forces small, 0.2-5.4 N, and 4-6x apart). Each decision/ holds
+`decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read.
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
 what it felt.
@@ -50,8 +52,14 @@ POLICIES = [
 ]
 
 
-# `decision.py`'s reports under third/decision/: row label, report name
-DECISIONS = [("DECO", "DECO"), ("DECO.p", "DECO.p"), ("DECO.p, touch hidden", "DECO.p-touch-hidden")]
+# `decision.py`'s reports under DESIGN/decision/: row label, report name
+DESIGNS = ("third", "fourth", "fifth")
+DECISIONS = [
+    ("DECO", "DECO"),
+    ("DECO.p", "DECO.p"),
+    ("DECO.p, touch hidden", "DECO.p-touch-hidden"),
+    ("DECO.p-blind", "DECO.p-blind"),
+]
 
 
 def load(path: Path):
@@ -98,9 +106,12 @@ def main() -> None:
         "probe": (HERE, ""),
         "probe-first": (HERE / "first", ", first design"),
         "probe-third": (HERE / "third", ", third design"),
+        "probe-fifth": (HERE / "fifth", ", fifth design"),
     }
     split = []
     for name, (home, suffix) in runs.items():
+        if not home.is_dir():  # a run not copied here yet
+            continue
         rows = [
             {
                 "label": label,
@@ -114,20 +125,22 @@ def main() -> None:
     columns = ["policy", *(f"{c} samples" for c in CLASSES), "failures"]
     align = ["left", "right", "right", "right", "left"]
     write("probe-classes", {"columns": columns, "align": align, "rows": split}, HERE)
-    write("probe-decision", decisions(HERE / "third"), HERE / "third")
+    write("probe-decision", decisions(), HERE)
 
 
-def decisions(home: Path) -> dict:
-    """`decision.py`'s reports as rows: per drawn class, the share of chunks heading for each button."""
+def decisions() -> dict:
+    """`decision.py`'s reports as rows: per drawn class, the chunks heading for each button or waiting."""
     rows = []
-    for label, name in DECISIONS:
-        path = home / "decision" / f"{name}.json"
-        if not path.is_file():
-            continue
-        summary = json.loads(path.read_text())["summary"]
-        for c, counts in enumerate(summary["confusion_class_by_choice"]):
-            rows.append([label if c == 0 else "", CLASSES[c], *(f"{k}/{sum(counts)}" for k in counts)])
-        rows.append(["", "right button", summary["right_button"], "", "", ""])
+    for design in DESIGNS:
+        for label, name in DECISIONS:
+            path = HERE / design / "decision" / f"{name}.json"
+            if not path.is_file():
+                continue
+            summary = json.loads(path.read_text())["summary"]
+            for c, counts in enumerate(summary["confusion_class_by_choice"]):
+                head = f"{label}, {design} design" if c == 0 else ""
+                rows.append([head, CLASSES[c], *(f"{k}/{sum(counts)}" for k in counts)])
+            rows.append(["", "right button", summary["right_button"], "", "", ""])
     columns = ["policy", "drawn class", "soft button", "medium button", "hard button", "waits"]
     return {"columns": columns, "align": ["left", "left", "right", "right", "right", "right"], "rows": rows}
 

@@ -16,8 +16,7 @@ acting on what it sees.
   medium one pressed 4. The forces are small because the load bends the arm under its position servo,
   most at the wrist: 21 N on the hard sample (at 5000 N/m) moved the wrist 25 mrad, 7 times its spread
   over the draws, and a vision-only policy trained there headed for the hard button on half the hard
-  samples; at 5.4 N it moves 10 mrad,
-  2.9 times (tests/test_sim_probe_button.py).
+  samples; at 5.4 N it moves 10 mrad, 2.9 times (tests/test_sim_probe_button.py).
 - A row of three buttons (4.4 cm caps, 12 cm apart) stands in front of the left hand, one per class (green soft, yellow medium,
   red hard; their order along the row is fixed). The left hand must press the button of the sample's
   class. A wrong button pressed half way down fails the episode at once ("wrong_button").
