@@ -97,7 +97,22 @@ def by_class(path: Path) -> list[str]:
             kind = e["failure"] or "timeout"
             failures[kind] = failures.get(kind, 0) + 1
     cells.append(", ".join(f"{k} {v}" for k, v in sorted(failures.items())) or "none")
+    cells.append(first_pressed(episodes))
     return cells
+
+
+def first_pressed(episodes: list[dict]) -> str:
+    """The first button pressed (soft / medium / hard / none) by drawn class, 'soft; medium; hard'; blank for
+    reports from before the task measured it (5169609)."""
+    if not all("first_button" in e.get("measures", {}) for e in episodes):
+        return ""
+    parts = []
+    for c in range(len(CLASSES)):
+        pressed = [
+            int(e["measures"]["first_button"]) for e in episodes if int(e["drawn"]["stiffness_class"]) == c
+        ]
+        parts.append("/".join(str(pressed.count(b)) for b in (0, 1, 2, -1)))
+    return "; ".join(parts)
 
 
 def main() -> None:
@@ -122,8 +137,13 @@ def main() -> None:
         ]
         write(name, {"evals": rows, "outcomes": True}, home)
         split += [[label + suffix, *by_class(path)] for label, path, _ in reports(home)]
-    columns = ["policy", *(f"{c} samples" for c in CLASSES), "failures"]
-    align = ["left", "right", "right", "right", "left"]
+    columns = [
+        "policy",
+        *(f"{c} samples" for c in CLASSES),
+        "failures",
+        "first press (soft/medium/hard/none) of soft; medium; hard samples",
+    ]
+    align = ["left", "right", "right", "right", "left", "left"]
     write("probe-classes", {"columns": columns, "align": align, "rows": split}, HERE)
     write("probe-decision", decisions(), HERE)
 
