@@ -18,6 +18,17 @@ from test_sim_tasks import _rollout
 ONE_PER_CLASS = {0: 0, 2: 1, 5: 2}
 
 
+def _on_read(monkeypatch, record) -> None:
+    """Call record(expert) each time the probe_button expert reads the pads and chooses its button."""
+    choose = ProbeButtonExpert._choose
+
+    def spy(self):
+        record(self)
+        return choose(self)
+
+    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+
+
 def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch):
     """At the moment the expert decides, the pads' force differs between the classes by more than twice,
     while the sample's cap (what the cameras see) lies within 1 mm and the measured palm within 1 mm (0.5
@@ -25,18 +36,16 @@ def test_the_pads_tell_the_class_where_the_cameras_and_joints_do_not(monkeypatch
     env = DecoSimEnv("probe_button", render=False)
     palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
     seen: dict[int, tuple[float, float, float]] = {}
-    choose = ProbeButtonExpert._choose
 
-    def spy(self):
-        task, d = self.env.task, self.env.data
+    def record(expert):
+        task, d = expert.env.task, expert.env.data
         seen[task.stiffness_class] = (
-            hand_force(self.obs, "right"),
+            hand_force(expert.obs, "right"),
             task.probe_depth(d),
             d.site_xpos[palm][2],
         )
-        return choose(self)
 
-    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+    _on_read(monkeypatch, record)
     for seed, cls in ONE_PER_CLASS.items():
         info = _rollout(env, make_expert(env), seed)
         assert env.task.stiffness_class == cls and info["success"], (seed, info)
@@ -54,13 +63,13 @@ def test_the_joints_barely_tell_the_class(monkeypatch):
     button for half the hard samples (the logbook's `probe_button` sections)."""
     env = DecoSimEnv("probe_button", render=False)
     states: dict[int, list[np.ndarray]] = {}
-    choose = ProbeButtonExpert._choose
 
-    def spy(self):
-        states.setdefault(self.env.task.stiffness_class, []).append(np.asarray(self.obs["observation.state"]))
-        return choose(self)
+    def record(expert):
+        states.setdefault(expert.env.task.stiffness_class, []).append(
+            np.asarray(expert.obs["observation.state"])
+        )
 
-    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+    _on_read(monkeypatch, record)
     for seed in range(30):
         expert = make_expert(env)
         obs, _ = env.reset(seed=seed)
@@ -120,13 +129,11 @@ def test_the_left_hand_leaves_for_its_button_at_once(monkeypatch):
     env = DecoSimEnv("probe_button", render=False)
     palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "left_palm")
     read: dict[str, object] = {}
-    choose = ProbeButtonExpert._choose
 
-    def spy(self):
-        read["step"], read["palm"] = self.env.steps, self.env.data.site_xpos[palm].copy()
-        return choose(self)
+    def record(expert):
+        read["step"], read["palm"] = expert.env.steps, expert.env.data.site_xpos[palm].copy()
 
-    monkeypatch.setattr(ProbeButtonExpert, "_choose", spy)
+    _on_read(monkeypatch, record)
     for seed in ONE_PER_CLASS:
         expert = make_expert(env)
         obs, _ = env.reset(seed=seed)

@@ -32,7 +32,9 @@ from deco.sim.experts import make_expert
 from deco.sim.experts.base import ARM_SLICES
 from deco.sim.experts.probe_button import ProbeButtonExpert
 
-AHEAD = 8  # control steps after the decision: the expert's branches lie 3.5-7 cm apart there
+AHEAD = (
+    8  # control steps after the read: the expert's left palm has covered 5.7-9.2 cm by then (seeds 0, 2, 5)
+)
 BUTTONS = 3
 CHOICES = ("soft button", "medium button", "hard button", "wait")
 
