@@ -9,8 +9,9 @@ it reads the pads and chooses; there the policy samples `--draws` chunks from th
 expert read. Each chunk's commanded left palm, `AHEAD` steps on, is compared with where the expert's
 left palm is commanded `AHEAD` steps on when it chooses each of the three buttons (the touch-blind expert
 with that button, from the same seed: the same states up to the decision), and with where it was
-commanded just before the decision (a chunk that waits). The nearest of the four is the chunk's choice. A policy that reads the class picks the class's button; one that cannot picks by the
-class-blind odds of its training, whatever the class.
+commanded just before the decision (a chunk that waits). The nearest of the four is the chunk's choice.
+A policy that reads the class picks the class's button; one that cannot picks by the class-blind odds of
+its training, whatever the class.
 
 Writes OUT.json: per episode the drawn class, the chosen buttons per draw and the distances, and a summary
 (the confusion of class against chosen button; the share of draws on the right button).
