@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, ease_out, hand_force
-from deco.sim.tasks.probe_button import BUTTON_DOWN, PROBE_DEPTH, ProbeButton
+from deco.sim.tasks.probe_button import BUTTON_DOWN, BUTTON_SPACING, PROBE_DEPTH, ProbeButton
 
 # Pad readings (N) between the classes' forces at the read (their geometric means): the pads read 0.22 / 1.33 /
 # 5.4 N there (seeds 0-29).
@@ -22,6 +22,11 @@ PROBE_STEP = 0.0008  # m per control step while pressing the sample
 PRESS_STEP = 0.001  # m per control step while pressing a button
 READ_STEPS = 1  # control steps held on the sample before reading it
 WAIT_BEHIND = 0.1  # m behind the button row where the left hand waits while the right probes
+# How far along the row (m, either way from its middle) the left hand's wait is drawn, per episode: from
+# wherever it waits, the read alone tells the demonstrations' left hand where to go. Until 5985599 it waited
+# behind the middle button every time; a learned left hand that set off before the read (traced at d3e0bef,
+# the logbook) was then in a place no demonstration had read from.
+WAIT_ALONG = BUTTON_SPACING
 TOUCH_ABOVE = 0.012  # palm site this far above a top face: just touching it
 
 
@@ -34,7 +39,8 @@ class ProbeButtonExpert(ScriptedExpert):
         sample = task.sample_top(d).copy()
         middle = task.button_top(d, 1).copy()
         right_above = np.array([sample[0] - 0.01, sample[1], sample[2] + 0.06])
-        wait = np.array([middle[0] - WAIT_BEHIND, middle[1], middle[2] + 0.06])
+        along = self.scene_rng(("sample_x", "sample_y", "row_x", "row_y")).uniform(-WAIT_ALONG, WAIT_ALONG)
+        wait = np.array([middle[0] - WAIT_BEHIND, middle[1] + along, middle[2] + 0.06])
         lift = {}
         for side, goal in (("left", wait), ("right", right_above)):
             start = self.pose[side][0]
