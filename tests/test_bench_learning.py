@@ -132,6 +132,23 @@ def test_contact_weight_is_part_of_the_recipe_and_older_folders_read_as_its_defa
         LearningBenchmark(tmp_path, recipe).check_folder()
 
 
+def test_episode_noise_is_on_and_a_folder_from_before_it_reads_as_the_same_noise(tmp_path):
+    """Evaluations draw each episode's noise of its own unless --same-noise; a folder written before the
+    field existed evaluated with the same noise every episode, and only --same-noise may add to it."""
+    parse = build_parser().parse_args
+    recipe = make_recipe(parse(["bench", "learning", *TINY]))
+    same = make_recipe(parse(["bench", "learning", *TINY, "--same-noise"]))
+    assert recipe.episode_noise and not same.episode_noise
+    LearningBenchmark(tmp_path, same).check_folder()
+    written = json.loads((tmp_path / "recipe.json").read_text())
+    assert written["episode_noise"] is False
+    del written["episode_noise"]
+    (tmp_path / "recipe.json").write_text(json.dumps(written))
+    LearningBenchmark(tmp_path, same).check_folder()
+    with pytest.raises(ValueError, match="another recipe"):
+        LearningBenchmark(tmp_path, recipe).check_folder()
+
+
 def test_action_noise_reaches_the_recording_and_is_part_of_the_recipe(tmp_path, monkeypatch):
     import deco.sim.record
 
@@ -291,6 +308,7 @@ def test_tiny_benchmark_runs_resumes_and_reports(tmp_path, capsys):
     assert hidden["hide_touch"] is True
     info = json.loads((out / "evals" / "DECO.p-touch-hidden" / "lid_press" / "eval_info.json").read_text())
     assert info["hide_touch"] is True and info["policy"] == "DECO.p"
+    assert info["episode_noise"] is True  # each episode's sampler noise its own
     assert "| DECO.p, touch hidden | `lid_press` |" in table
     # Each adapter paired on the same seeds with its base and with itself with the touch hidden.
     assert [(r["a"], r["b"]) for r in results["paired"]] == [

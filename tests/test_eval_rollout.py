@@ -204,3 +204,40 @@ def test_warns_when_the_task_index_was_never_trained(tmp_path, capsys):
         json.dumps({"task_names": ["x"]})
     )  # written before the record
     assert untrained_task_warning(tmp_path, None, "lid_press") is None
+
+
+def test_each_episode_samples_noise_of_its_own(tmp_path, monkeypatch):
+    """A seeded policy's episodes draw different noise, the same again on the same seeds (one at a time or
+    side by side, so two policies evaluated on those seeds draw alike); `episode_noise=False` restarts one
+    stream every episode, and every episode then draws the same."""
+    from deco.runtime import PolicyRuntime
+
+    drawn: list[np.ndarray] = []
+    draw = PolicyRuntime.draw_noise
+
+    def spy(self, generator=None):
+        noise = draw(self, generator)
+        drawn.append(noise.numpy().copy())
+        return noise
+
+    monkeypatch.setattr(PolicyRuntime, "draw_noise", spy)
+    factory = functools.partial(
+        checkpoint_policy, str(make_checkpoint(tmp_path / "ckpt")), None, n_action_steps=2
+    )
+    job = dict(seed=5, image_size=(48, 64), max_steps=2, n_videos=0)
+    runs = {}
+    for name, kwargs in {
+        "own": {},
+        "again": {},
+        "side by side": {"batch_size": 3},
+        "same": {"episode_noise": False},
+    }.items():
+        drawn.clear()
+        run_episodes(factory, "pick_place", 3, **job, **kwargs)
+        runs[name] = np.stack(drawn)
+    assert runs["own"].shape[0] == 3  # one chunk per episode
+    assert not np.allclose(runs["own"][0], runs["own"][1]) and not np.allclose(runs["own"][1], runs["own"][2])
+    np.testing.assert_array_equal(runs["own"], runs["again"])
+    np.testing.assert_array_equal(runs["own"], runs["side by side"])
+    np.testing.assert_array_equal(runs["same"][0], runs["same"][1])
+    np.testing.assert_array_equal(runs["same"][0], runs["same"][2])

@@ -33,9 +33,10 @@ from deco.sim.experts import make_expert
 from deco.sim.experts.base import ARM_SLICES
 from deco.sim.experts.probe_button import ProbeButtonExpert
 
-AHEAD = (
-    8  # control steps after the read: the expert's left palm has covered 5.7-9.2 cm by then (seeds 0, 2, 5)
-)
+# Control steps after the read. By then the expert's left palm has covered 5.7-9.2 cm (seeds 0, 2, 5; waiting
+# behind the middle button) or 5.7-15 cm (seeds 0-29, the wait drawn along the row since 143ee77), and the
+# three branches' palms lie 7.2 cm apart at least (seeds 0-9).
+AHEAD = 8
 BUTTONS = 3
 CHOICES = ("soft button", "medium button", "hard button", "wait")
 

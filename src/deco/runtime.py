@@ -45,6 +45,14 @@ RANGE_TOLERANCE = 100.0  # a state value more than this many dataset spans outsi
 MIN_SPAN = 0.05  # the least span a state dimension counts as having, however little it moved in the data
 
 
+def episode_noise_seed(seed: int, episode_seed: int) -> int:
+    """The sampler's seed for one episode of a runtime seeded with `seed`: a function of both, so that the
+    episodes of an evaluation draw independent noise (restarting one seed every episode gives every episode
+    the same draws, and a policy whose choice rests on its noise makes one choice for all of them)."""
+    state = np.random.SeedSequence([seed % 2**64, episode_seed % 2**64]).generate_state(1, np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
 class NonFiniteActionError(RuntimeError):
     """The network produced NaN or inf actions: they must never reach a robot."""
 
@@ -435,15 +443,18 @@ class PolicyRuntime:
             self._queue.extend(self.plan(chunk)[: self.n_action_steps])
         return self._queue.popleft()
 
-    def reset(self) -> None:
+    def reset(self, episode_seed: int | None = None) -> None:
         """Start a new episode: empty the queue and ensemble, and rewind the seeded random stream so that a
-        seeded episode is reproducible."""
+        seeded episode is reproducible. Without `episode_seed` every episode restarts the same stream; with
+        it the stream is the episode's own (`episode_noise_seed`), so that episodes draw independent noise
+        and every policy run on that episode the same."""
         self._queue.clear()
         self._history.clear()
         if self._ensembler is not None:
             self._ensembler.reset()
         if self._generator is not None:
-            self._generator.manual_seed(self.seed)
+            seed = self.seed if episode_seed is None else episode_noise_seed(self.seed, episode_seed)
+            self._generator.manual_seed(seed)
 
     # ---- description --------------------------------------------------------------------------------
     @property

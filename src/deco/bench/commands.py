@@ -176,6 +176,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         help="evaluations clamp the observed state to the demonstrations' per-joint [min, max] before the "
         "network sees it (as deco eval --clamp-state): for tasks whose demonstrations barely move a joint",
     )
+    p.add_argument(
+        "--same-noise",
+        action="store_true",
+        help="evaluations restart the sampler's noise every episode, so every episode draws the same (as deco "
+        "eval --same-noise; how every run until the logbook's section 30 evaluated); a folder holds one recipe",
+    )
     p.set_defaults(func=_learning)
 
 
@@ -211,6 +217,8 @@ def make_recipe(args: argparse.Namespace):
         changes["image_size"] = tuple(args.image_size)
     if args.clamp_state:
         changes["clamp_state"] = True
+    if args.same_noise:
+        changes["episode_noise"] = False
     return replace(recipe, **changes)
 
 

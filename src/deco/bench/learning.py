@@ -41,6 +41,8 @@ TAKEOVER_SEED = 400_000
 # Episodes an evaluation cell runs side by side (deco.eval.rollout's batch_size): how it computes, not what
 # it measures, so it is not part of the recipe; each cell records its own.
 EVAL_BATCH = 8
+# How a folder written before a recipe field existed ran, where that was not the field's default.
+BEFORE_FIELD = {"episode_noise": False}
 TASKS = ("pick_place", "lid_press", "plug_insert")
 
 
@@ -104,6 +106,10 @@ class Recipe:
     # flat: a std of 1e-4 rad) a policy's contact that bends it 0.01 rad reaches the network 100 stds out;
     # clamped, it reads as the most the demonstrations showed. False: the state as observed.
     clamp_state: bool = False
+    # Each evaluation episode samples with noise of its own (deco.eval.rollout's episode_noise), the same for
+    # every policy on that episode. False restarts one stream every episode, as every run until the
+    # logbook's section 30 did (a folder written before this field holds such a run).
+    episode_noise: bool = True
 
     def __post_init__(self) -> None:
         from deco.config import get_preset
@@ -285,8 +291,8 @@ class LearningBenchmark:
         self.out.mkdir(parents=True, exist_ok=True)
         recipe_file = self.out / "recipe.json"
         shared = {k: v for k, v in _recipe_json(self.recipe).items() if k not in ("policies", "touch_hidden")}
-        # a folder written before a field existed ran with that field's default
-        defaults = {k: v for k, v in _recipe_json(Recipe()).items() if k in shared}
+        # a folder written before a field existed ran with that field's default, or as BEFORE_FIELD says
+        defaults = {k: v for k, v in {**_recipe_json(Recipe()), **BEFORE_FIELD}.items() if k in shared}
         if recipe_file.is_file() and {**defaults, **json.loads(recipe_file.read_text())} != shared:
             raise ValueError(
                 f"{self.out} holds a benchmark run with another recipe ({recipe_file}: "
@@ -488,6 +494,7 @@ class LearningBenchmark:
             n_videos=1,
             image_size=self.recipe.image_size,
             batch_size=self.eval_batch,
+            episode_noise=self.recipe.episode_noise,
         )
         extra = {
             "policy": name,
@@ -496,6 +503,7 @@ class LearningBenchmark:
             "batch": self.eval_batch,
             "hide_touch": hide_touch,
             "clamp_state": self.recipe.clamp_state,
+            "episode_noise": self.recipe.episode_noise,
         }
         write_report(results, out, task=task, extra=extra)
         summary = {k: v for k, v in summarize(results, task).items() if k != "table"}

@@ -59,7 +59,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "--noise-seed",
         type=int,
         default=0,
-        help="seed of the sampler's noise, restarted every episode (as `deco bench learning` does)",
+        help="seed of the sampler's noise; episode k's noise is drawn from it and k's seed, the same for "
+        "every policy evaluated on that episode (as `deco bench learning` does)",
+    )
+    p.add_argument(
+        "--same-noise",
+        action="store_true",
+        help="restart the sampler's noise from --noise-seed every episode, so every episode draws the same "
+        "(how evaluations ran until the logbook's section 30: a policy whose choice rests on its noise "
+        "then makes one choice for all the episodes)",
     )
     p.add_argument(
         "--temporal-ensemble-coeff",
@@ -196,6 +204,7 @@ def _eval(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         image_size=tuple(args.image_size),
         batch_size=args.batch,
+        episode_noise=not args.same_noise,
     )
     extra = {
         "checkpoint": str(args.checkpoint),
@@ -205,6 +214,7 @@ def _eval(args: argparse.Namespace) -> int:
         "n_action_steps": args.n_action_steps,
         "sampling_steps": args.sampling_steps,
         "noise_seed": args.noise_seed,
+        "noise": "same every episode" if args.same_noise else "per episode",
         "clamp_state": args.clamp_state,
         "noise_scale": args.noise_scale,
         "temporal_ensemble_coeff": args.temporal_ensemble_coeff,

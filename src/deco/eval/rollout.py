@@ -6,11 +6,14 @@ observation dict (`deco.runtime.PolicyRuntime` and the scripted experts both qua
 checkpoint runs in the tactile simulator. It is built per
 worker process by `policy_factory(env)`, which must be picklable when `workers > 1` (a module-level
 function or a `functools.partial` of one). Episode k runs `env.reset(seed + k)`, whatever the worker count,
-so results do not depend on how episodes are spread over processes.
+so results do not depend on how episodes are spread over processes. With `episode_noise` (the default) a
+policy whose `reset` takes an `episode_seed` (PolicyRuntime) samples episode k with noise of its own, drawn
+from its seed and k's: episodes draw independently, and two policies evaluated on the same seeds draw alike.
 """
 
 from __future__ import annotations
 
+import inspect
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -132,8 +135,12 @@ def run_episodes(
     image_size: tuple[int, int] = (240, 320),
     max_steps: int | None = None,
     batch_size: int = 1,
+    episode_noise: bool = True,
 ) -> list[EpisodeResult]:
     """Run `episodes` episodes of `task`; returns one result per episode, in episode order.
+
+    `episode_noise` gives each episode its own sampler noise (see the module's docstring); False restarts
+    the policy's one seeded stream every episode, as evaluations did until the logbook's section 30.
 
     Videos of the first `n_videos` episodes (camera views with the tactile pads as heat maps beside
     them) go to `video_dir` when it is given, which needs `render=True`.
@@ -166,6 +173,7 @@ def run_episodes(
         image_size=tuple(image_size),
         max_steps=max_steps,
         batch_size=batch_size,
+        episode_noise=episode_noise,
     )
     workers = min(workers, episodes)
     if workers == 1:
@@ -194,6 +202,7 @@ def _run_worker(
     image_size: tuple[int, int],
     max_steps: int | None,
     batch_size: int,
+    episode_noise: bool,
 ) -> list[EpisodeResult]:
     from contextlib import ExitStack
 
@@ -221,7 +230,7 @@ def _run_worker(
         # Waves of `width` episodes that start together, so their chunks fall due on the same steps.
         for start in range(0, len(indices), width):
             wave = [
-                _Rollout(env, session, k, seed + k, videos if k < n_videos else None)
+                _Rollout(env, session, k, seed + k, videos if k < n_videos else None, episode_noise)
                 for env, session, k in zip(envs, sessions, indices[start : start + width])
             ]
             while active := [r for r in wave if not r.done]:
@@ -235,17 +244,34 @@ def _run_worker(
         return out
 
 
+def start_episode(policy: PolicyLike, episode_seed: int | None) -> None:
+    """`policy.reset()`, handing `episode_seed` to a policy whose reset takes one (PolicyRuntime: the
+    episode's sampler noise is then its own); None resets without it."""
+    if episode_seed is not None and "episode_seed" in inspect.signature(policy.reset).parameters:
+        policy.reset(episode_seed=episode_seed)
+    else:
+        policy.reset()
+
+
 class _Rollout:
     """One episode in progress: its environment, policy (session), latest observation, and video frames."""
 
-    def __init__(self, env: Any, policy: PolicyLike, episode: int, seed: int, video_dir: Path | None) -> None:
+    def __init__(
+        self,
+        env: Any,
+        policy: PolicyLike,
+        episode: int,
+        seed: int,
+        video_dir: Path | None,
+        episode_noise: bool = True,
+    ) -> None:
         from deco.eval.video import compose_frame
 
         self.compose_frame = compose_frame
         self.t0 = time.perf_counter()
         self.env, self.policy, self.episode, self.seed, self.video_dir = env, policy, episode, seed, video_dir
         self.obs, self.info = env.reset(seed=seed)
-        policy.reset()
+        start_episode(policy, seed if episode_noise else None)
         self.keep = declared_keys(policy)  # a policy that declares its input features is shown only those
         self.title = f"{env.task.name}   episode {episode}, seed {seed}"
         self.frames = None if video_dir is None else [compose_frame(self.obs, self.info, title=self.title)]
