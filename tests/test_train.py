@@ -459,3 +459,62 @@ def test_compiled_training_matches_eager_training(dataset, vision_base, tmp_path
     assert TrainConfig(compile=True).compile == "inductor" and TrainConfig(compile=False).compile == ""
     r = deco("train", "--out", str(tmp_path / "bad"), *common, "--set", "compile=inductr", check=False)
     assert r.returncode != 0 and "not a torch.compile backend" in r.stderr
+
+
+def test_state_noise_reaches_the_network_and_a_run(dataset, tmp_path):
+    """TrainConfig.state_noise: the noise is added to the normalised state the network sees (zero noise is
+    no noise); a debug run trains with it and records it; a baseline refuses it; a negative one is refused."""
+    from deco.data import ChunkDataset, open_dataset
+    from deco.data.stats import compute_stats
+    from deco.policy import DecoPolicy
+
+    src = open_dataset(dataset)
+    preset = get_preset("debug")
+    ds = ChunkDataset(src, [0], preset.model.chunk_size, image_size=preset.model.image_size)
+    batch = torch.utils.data.default_collate([ds[i] for i in (0, 5)])
+    torch.manual_seed(0)
+    policy = DecoPolicy(DECO(preset.model), compute_stats(src)).eval()
+    with torch.no_grad():  # off adaLN-zero's start, where the condition (the state among it) changes nothing
+        for p in policy.parameters():
+            p.add_(0.02 * torch.randn_like(p))
+    g = torch.Generator().manual_seed(0)
+    noise, t = torch.randn(2, 8, 28, generator=g), torch.rand(2, generator=g)
+    with torch.no_grad():
+        plain, _ = policy.compute_loss(batch, noise=noise, t=t)
+        zero, _ = policy.compute_loss(batch, noise=noise, t=t, state_noise=torch.zeros(2, 28))
+        noisy, _ = policy.compute_loss(batch, noise=noise, t=t, state_noise=torch.randn(2, 28, generator=g))
+    assert torch.equal(plain, zero) and not torch.allclose(plain, noisy)
+    with pytest.raises(ValueError, match="state_noise must be a non-negative"):
+        TrainConfig(state_noise=-0.1)
+    run = tmp_path / "run"
+    deco(
+        "train",
+        "--preset",
+        "debug",
+        "--data",
+        str(dataset),
+        "--out",
+        str(run),
+        "--steps",
+        "2",
+        "--set",
+        "state_noise=0.3",
+        *FAST,
+    )
+    assert json.loads((run / "config.json").read_text())["train"]["state_noise"] == 0.3
+    r = deco(
+        "train",
+        "--preset",
+        "debug-dp",
+        "--data",
+        str(dataset),
+        "--out",
+        str(tmp_path / "dp"),
+        "--steps",
+        "1",
+        "--set",
+        "state_noise=0.3",
+        *FAST,
+        check=False,
+    )
+    assert r.returncode != 0 and "state_noise is for DECO's policies" in r.stderr

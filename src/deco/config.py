@@ -173,6 +173,11 @@ class TrainConfig:
     # of an episode (a seat felt, a latch engaged, a part let go). DECO-Sim: the palm meeting the plug's cap
     # changes the sum by about 1500, the seat's spring by about 1300 a frame, sliding by under 40.
     contact_weight: float = 1.0
+    # Gaussian noise of this std (in units of each joint's spread in the training data: the normalised
+    # state's) added to every training sample's observed state before the network sees it; 0 = off. DECO's
+    # policies only (a baseline refuses it). A policy that reads its next actions off a few hundredths of
+    # a radian of its own joints (the logbook's section 30) plans from where the images and touch say.
+    state_noise: float = 0.0
     contact_change: float = 300.0
     contact_margin: int = 2
     seed: int = 0  # global seed; rank r uses seed + r for its data order and noise
@@ -196,6 +201,8 @@ class TrainConfig:
             raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0 <= self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if not (math.isfinite(self.state_noise) and self.state_noise >= 0):
+            raise ValueError(f"state_noise must be a non-negative number, got {self.state_noise}")
         if not (math.isfinite(self.contact_weight) and self.contact_weight > 0):
             raise ValueError(f"contact_weight must be a positive number, got {self.contact_weight}")
         if self.contact_margin < 0 or self.contact_change < 0:

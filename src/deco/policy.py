@@ -160,9 +160,11 @@ class DecoPolicy(nn.Module):
         noise: Tensor | None = None,
         t: Tensor | None = None,
         generator: torch.Generator | None = None,
+        state_noise: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, Tensor]]:
         """Flow-matching loss of a batch. `noise` [B, T, A] and `t` [B] may be given (the trainer draws
-        them per global batch so that results do not depend on the number of processes)."""
+        them per global batch so that results do not depend on the number of processes); `state_noise`
+        [B, state_dim] is added to the normalised observed state (TrainConfig.state_noise)."""
         actions = self.normalizer.normalize_action(
             batch[ACTION].to(self.device).float(), batch.get(OBS_STATE)
         )  # [B, T, A]
@@ -173,7 +175,10 @@ class DecoPolicy(nn.Module):
             t = sample_time(b, dist=self.time_sampling, generator=generator, device=self.device)
         noise, t = noise.to(self.device), t.to(self.device)
         x_t = interpolate(actions, noise, t)
-        velocity = self.model(x_t, t, **self.model_inputs(batch))
+        inputs = self.model_inputs(batch)
+        if state_noise is not None and inputs.get("state") is not None:
+            inputs["state"] = inputs["state"] + state_noise.to(self.device)
+        velocity = self.model(x_t, t, **inputs)
         is_pad = batch.get(ACTION_IS_PAD)
         loss = flow_loss(
             velocity, velocity_target(actions, noise), None if is_pad is None else is_pad.to(self.device)

@@ -177,6 +177,14 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "network sees it (as deco eval --clamp-state): for tasks whose demonstrations barely move a joint",
     )
     p.add_argument(
+        "--state-noise",
+        type=float,
+        default=None,
+        metavar="STD",
+        help="every DECO policy trains with Gaussian noise of STD (units of each joint's spread in the "
+        "demonstrations) on its observed state (TrainConfig.state_noise; default 0); a folder holds one recipe",
+    )
+    p.add_argument(
         "--same-noise",
         action="store_true",
         help="evaluations restart the sampler's noise every episode, so every episode draws the same (as deco "
@@ -210,6 +218,7 @@ def make_recipe(args: argparse.Namespace):
     if args.tasks:
         changes["tasks"] = tuple(args.tasks)
     keys = ("demos", "eval_episodes", "n_action_steps", "contact_weight", "action_noise", "takeover_from")
+    keys += ("state_noise",)
     for key in (*keys, "takeover_episodes", "takeover_delay"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)

@@ -87,6 +87,8 @@ class Recipe:
     # Every training draws the frames at or near a contact event this many times as often as the others
     # (TrainConfig.contact_weight; its change and margin at their defaults); 1 = each frame once per epoch.
     contact_weight: float = 1.0
+    # TrainConfig.state_noise of every DECO policy's training (std in units of each joint's spread); 0 = off
+    state_noise: float = 0.0
     # The demonstrations' executed arm joints perturbed by Gaussian noise of this standard deviation (rad),
     # each draw held for n_action_steps control steps, the frames keeping the expert's own actions
     # (deco.sim.record, noise injection as DART); 0 = the expert's own path.
@@ -134,6 +136,8 @@ class Recipe:
                 raise ValueError(f"{p.name} starts from {p.base!r}, which is not in the recipe: {names}")
         if not (math.isfinite(self.contact_weight) and self.contact_weight > 0):
             raise ValueError(f"contact_weight must be positive, got {self.contact_weight}")
+        if not (math.isfinite(self.state_noise) and self.state_noise >= 0):
+            raise ValueError(f"state_noise must be non-negative, got {self.state_noise}")
         if self.demos < 1 or self.eval_episodes < 1:
             raise ValueError(f"demos and eval_episodes must be >= 1, got {self.demos}, {self.eval_episodes}")
         chunks = {p.name: get_preset(p.preset).model.chunk_size for p in self.policies}
@@ -411,7 +415,7 @@ class LearningBenchmark:
         return {"line": line, "checkpoint": base, "adapter": trained["adapter"], **summary}
 
     def train(self, name: str) -> dict:
-        from deco.config import get_preset
+        from deco.config import ModelConfig, get_preset
         from deco.model import count_parameters
         from deco.train.trainer import RunSpec, Trainer, latest_checkpoint
 
@@ -431,6 +435,7 @@ class LearningBenchmark:
             augment=preset.train.augment and preset.train.stage != "plugin",
             num_workers=min(preset.train.num_workers, 1),
             contact_weight=self.recipe.contact_weight,
+            state_noise=self.recipe.state_noise if isinstance(preset.model, ModelConfig) else 0.0,
         )
         resume = latest_checkpoint(run) is not None
         trainer = Trainer(

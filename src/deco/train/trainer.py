@@ -36,6 +36,7 @@ from deco.config import ModelConfig, TrainConfig, to_dict
 from deco.constants import ACTION, ACTION_IS_PAD, ACTION_RELATIVE, tactile_key
 from deco.flow import sample_time
 from deco.model import count_parameters, is_plugin_parameter, mark_trainable
+from deco.policy import DecoPolicy
 from deco.train.distributed import World, any_flag, barrier, broadcast_object, init_world, shutdown
 from deco.train.logger import RunLogger
 from deco.train.optim import EMA, IndexBatches, StepBatches, make_optimizer, make_scheduler
@@ -88,6 +89,14 @@ def _noise_for_step(seed: int, step: int, global_batch: int, chunk: int, action_
     g = torch.Generator().manual_seed(seed * 7919 + step)
     noise = torch.randn(global_batch, chunk, action_dim, generator=g)
     return noise, sample_time(global_batch, dist=dist, generator=g)
+
+
+def _state_noise_for_step(
+    seed: int, step: int, global_batch: int, state_dim: int, std: float
+) -> torch.Tensor:
+    """TrainConfig.state_noise's draw for one step's global batch [B, state_dim], from a stream of its own."""
+    g = torch.Generator().manual_seed((seed * 7919 + step) ^ 0x57A7E)
+    return std * torch.randn(global_batch, state_dim, generator=g)
 
 
 class Trainer:
@@ -208,6 +217,10 @@ class Trainer:
             schedule=cfg.schedule,
             time_sampling=cfg.time_sampling,
         ).to(w.device)
+        if cfg.state_noise > 0 and not isinstance(self.policy, DecoPolicy):
+            raise ValueError(
+                f"state_noise is for DECO's policies; {type(self.policy).__name__} has no state noise"
+            )
         weights = self._contact_weights()  # from the taxels, before the token cache wraps the set
         if cfg.stage == "plugin" and cfg.token_cache and not cfg.augment:
             self._cache_image_tokens()
@@ -397,6 +410,11 @@ class Trainer:
             mcfg.action_dim,
             cfg.time_sampling,
         )
+        extra = {}
+        if cfg.state_noise > 0:
+            extra["state_noise"] = _state_noise_for_step(
+                cfg.seed, self.step, self.batches.global_batch, mcfg.state_dim, cfg.state_noise
+            )
         net = self.ddp or self.policy
         total = torch.zeros((), device=w.device)
         for m, batch in enumerate(micro_batches):
@@ -404,7 +422,7 @@ class Trainer:
             sl = slice(s, s + cfg.batch_size)
             sync = self.ddp is None or m == len(micro_batches) - 1
             with contextlib.nullcontext() if sync else self.ddp.no_sync(), self._autocast():
-                loss, _ = net(batch, noise=noise[sl], t=t[sl])
+                loss, _ = net(batch, noise=noise[sl], t=t[sl], **{k: v[sl] for k, v in extra.items()})
                 (loss / cfg.grad_accum).backward()
             total += loss.detach() / cfg.grad_accum
         if cfg.grad_clip > 0:
