@@ -72,3 +72,10 @@ def wake(model: torch.nn.Module, seed: int) -> torch.nn.Module:
             if not p.any():
                 p.copy_(torch.randn(p.shape, generator=g) * 0.05)
     return model
+
+
+def ran_to_its_end(episode: dict, max_steps: int) -> bool:
+    """The policy ran every step, or until the task ended the episode with an outcome of its own (a barely
+    trained policy's wild action can jam the lid; which episode does depends on its noise)."""
+    ended = episode["steps"] == max_steps or episode["failure"] not in (None, "timeout", "error")
+    return episode["error"] is None and ended

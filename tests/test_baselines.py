@@ -23,6 +23,7 @@ from deco.data.synthetic import write_synthetic_deco50
 from deco.model import count_parameters, mark_trainable
 from deco.runtime import PolicyRuntime
 from deco.train.optim import make_optimizer
+from helpers import ran_to_its_end
 from test_runtime import assert_select_actions_match_select_action, make_obs
 
 BASELINES = ("debug-dp", "debug-dp-t", "debug-act")
@@ -265,7 +266,7 @@ def test_checkpoint_serve_and_eval_round_trip(sim_demos, tmp_path, name):
     args = ["eval", "--checkpoint", str(ckpt), "--task", "lid_press", "--episodes", "1", "--max-steps", "2"]
     assert main([*args, "--n-videos", "0", "--out", str(report)]) == 0
     (episode,) = json.loads((report / "eval_info.json").read_text())["episodes"]
-    assert episode["error"] is None and episode["steps"] == 2, episode
+    assert ran_to_its_end(episode, 2), episode
     # the sampler's steps can be overridden where there is a sampler (DP's DDIM), and ACT says it has none
     override = [
         *args,

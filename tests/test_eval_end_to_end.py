@@ -8,6 +8,7 @@ import pytest
 
 import deco.sim  # noqa: F401
 from deco.cli import main
+from helpers import ran_to_its_end
 
 
 def test_record_train_eval(tmp_path):
@@ -41,7 +42,7 @@ def test_record_train_eval(tmp_path):
     assert json.loads((checkpoints[-1] / "normalization.json").read_text())["task_indices"] == [1]
     assert info["warnings"] == [] and info["adapter"] is None  # no adapter: JSON null, not "None"
     (episode,) = info["episodes"]
-    assert episode["error"] is None and episode["steps"] == 4  # the trained policy ran every step
+    assert ran_to_its_end(episode, 4)
     assert episode["failure"] != "error" and (report / "summary.md").is_file()  # the task's own outcome
     assert len(list((report / "videos").glob("*.mp4"))) == 1
     assert (info["n_action_steps"], info["sampling_steps"], info["noise_seed"]) == (None, None, 0)
@@ -54,7 +55,7 @@ def test_record_train_eval(tmp_path):
     clamped = tmp_path / "eval_clamped"
     assert main([*args, "--max-steps", "4", "--n-videos", "0", "--out", str(clamped), "--clamp-state"]) == 0
     info = json.loads((clamped / "eval_info.json").read_text())
-    assert info["clamp_state"] is True and info["episodes"][0]["steps"] == 4
+    assert info["clamp_state"] is True and ran_to_its_end(info["episodes"][0], 4)
     assert info["noise_scale"] == 1.0
     with pytest.raises(SystemExit, match="noise_scale must be"):
         main([*args, "--n-videos", "0", "--out", str(report), "--noise-scale", "-1"])
@@ -66,6 +67,6 @@ def test_record_train_eval(tmp_path):
     te = ["--temporal-ensemble-coeff", "0.01"]
     assert main([*args, "--max-steps", "3", "--n-videos", "0", "--out", str(ensembled), *te]) == 0
     info = json.loads((ensembled / "eval_info.json").read_text())
-    assert info["temporal_ensemble_coeff"] == 0.01 and info["episodes"][0]["steps"] == 3
+    assert info["temporal_ensemble_coeff"] == 0.01 and ran_to_its_end(info["episodes"][0], 3)
     with pytest.raises(SystemExit, match="replans every step"):
         main([*args, "--n-videos", "0", "--out", str(report), *te, "--n-action-steps", "4"])

@@ -24,7 +24,7 @@ from deco.model.deco import DECO
 from deco.observation import observation_features
 from deco.policy import DecoPolicy
 from deco.runtime import PolicyRuntime
-from helpers import identity_stats, varied_stats, wake
+from helpers import identity_stats, ran_to_its_end, varied_stats, wake
 
 TOLERANCE = 1e-4  # max abs action difference to eager fp32 PyTorch for the same noise
 # Each exported runtime, as a class and options: both fp32, so both held to TOLERANCE.
@@ -302,7 +302,7 @@ def test_eval_runs_a_checkpoint_on_an_exported_backend(backend, checkpoints, tmp
     info = json.loads((tmp_path / "eval_info.json").read_text())
     assert info["backend"] == backend
     (episode,) = info["episodes"]
-    assert episode["error"] is None and episode["steps"] == 3  # the exported policy ran every step
+    assert ran_to_its_end(episode, 3)
 
 
 @pytest.mark.filterwarnings("ignore:connect\\(\\) must be used as a context manager:DeprecationWarning")

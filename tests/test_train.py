@@ -17,6 +17,7 @@ from deco.config import TrainConfig, get_preset
 from deco.data.synthetic import write_synthetic_deco50
 from deco.model import DECO, is_plugin_parameter
 from deco.train.trainer import latest_checkpoint
+from helpers import wake
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
 FAST = ["--set", "augment=false", "--set", "num_workers=0", "--no-progress", "--device", "cpu"]
@@ -473,10 +474,8 @@ def test_state_noise_reaches_the_network_and_a_run(dataset, tmp_path):
     ds = ChunkDataset(src, [0], preset.model.chunk_size, image_size=preset.model.image_size)
     batch = torch.utils.data.default_collate([ds[i] for i in (0, 5)])
     torch.manual_seed(0)
-    policy = DecoPolicy(DECO(preset.model), compute_stats(src)).eval()
-    with torch.no_grad():  # off adaLN-zero's start, where the condition (the state among it) changes nothing
-        for p in policy.parameters():
-            p.add_(0.02 * torch.randn_like(p))
+    # woken from adaLN-zero's start, where the condition (the state among it) changes nothing
+    policy = DecoPolicy(wake(DECO(preset.model), 0), compute_stats(src)).eval()
     g = torch.Generator().manual_seed(0)
     noise, t = torch.randn(2, 8, 28, generator=g), torch.rand(2, generator=g)
     with torch.no_grad():

@@ -25,7 +25,7 @@ from pathlib import Path
 HERE = Path(__file__).parent
 SLAM = HERE.parent / "pad-levels" / "slam"
 NOW = HERE.parent / "learning-drag-goal"
-PROBE = HERE.parent / "learning-probe" / "fifth"  # the task's design since 5985599
+PROBE = HERE.parent / "learning-probe" / "sixth-own-noise"  # the task's design since 143ee77
 # "pick_place@now": pick_place at this commit's design (each palm aimed at the middle of its grasp window, the
 # plate dragged to a place on the table), from results/learning-drag-goal/; "pick_place" is 4dae5dc's design,
 # on which every policy ran. A mean over the three tasks with each.
@@ -35,7 +35,8 @@ MEANS = {
     "mean, this commit's": ("pick_place@now", "lid_press", "plug_insert"),
 }
 HEADINGS = {"pick_place": "`pick_place` at 4dae5dc", "pick_place@now": "`pick_place` at this commit"}
-# probe_button: results/learning-probe/fifth/'s run (the task alone, the state clamped; the earlier designs'
+# probe_button: results/learning-probe/sixth-own-noise/'s run (the task alone, the state clamped, each episode's
+# sampler noise its own; the earlier designs'
 # runs are the logbook's); the means stay over the three tasks every policy ran
 # row label, the benchmark's evaluation folder name (None for a scripted expert), its training cell
 POLICIES = [

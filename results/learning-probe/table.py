@@ -6,6 +6,10 @@
     python benchmarks/readme_tables.py probe-first results/learning-probe/first/probe-first.readme.json
     python benchmarks/readme_tables.py probe-third results/learning-probe/third/probe-third.readme.json
     python benchmarks/readme_tables.py probe-fifth results/learning-probe/fifth/probe-fifth.readme.json
+    python benchmarks/readme_tables.py probe-sixth results/learning-probe/sixth/probe-sixth.readme.json
+    python benchmarks/readme_tables.py probe-sixth-own-noise \
+        results/learning-probe/sixth-own-noise/probe-sixth-own-noise.readme.json
+    python benchmarks/readme_tables.py probe-seventh results/learning-probe/seventh/probe-seventh.readme.json
     python benchmarks/readme_tables.py probe-decision results/learning-probe/probe-decision.readme.json
 
 This folder holds runs/probe2's cells, evaluation reports and training metrics (60 demonstrations of
@@ -14,7 +18,11 @@ seeds from 100,000, DECO.p once more with its taxels hidden) and the experts' re
 first/ the same of runs/probe, on the task's first design (2640bd7: smaller targets drawn over 8-10 cm);
 third/ of runs/probe3, at the third (d3e0bef: the left hand leaves for its button at once after the read);
 fourth/ of runs/probe4 (a13652e: the classes 5x apart at up to 21 N; stopped after its vision base);
-fifth/ of runs/probe5 (5985599: the forces small, 0.2-5.4 N, and 4-6x apart). Each decision/ holds
+fifth/ of runs/probe5 (5985599: the forces small, 0.2-5.4 N, and 4-6x apart); sixth/ of runs/probe6 (143ee77:
+the left hand waits behind a place along the row drawn per episode), evaluated as every run before it with the
+same sampler noise in every episode, and sixth-own-noise/ the same checkpoints evaluated with each episode's
+noise its own (5b8fcc2, runs/probe6n); seventh/ of runs/probe7 (968cc85: the sixth design's demonstrations,
+DECO and DECO.p trained with noise of 0.3 of each joint's spread on the observed state). Each decision/ holds
 `decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read.
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
@@ -122,6 +130,9 @@ def main() -> None:
         "probe-first": (HERE / "first", ", first design"),
         "probe-third": (HERE / "third", ", third design"),
         "probe-fifth": (HERE / "fifth", ", fifth design"),
+        "probe-sixth": (HERE / "sixth", ", sixth design, same noise"),
+        "probe-sixth-own-noise": (HERE / "sixth-own-noise", ", sixth design"),
+        "probe-seventh": (HERE / "seventh", ", state noise"),
     }
     split = []
     for name, (home, suffix) in runs.items():
