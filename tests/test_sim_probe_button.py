@@ -9,7 +9,7 @@ import pytest
 from deco.sim.env import DecoSimEnv
 from deco.sim.experts import make_expert
 from deco.sim.experts.base import hand_force
-from deco.sim.experts.probe_button import CLASS_FORCE, WAIT_ALONG, ProbeButtonExpert
+from deco.sim.experts.probe_button import CLASS_FORCE, ProbeButtonExpert
 from deco.sim.robot import home_action
 from deco.sim.tasks.probe_button import CLASSES
 from test_sim_tasks import _rollout
@@ -121,49 +121,29 @@ def test_the_class_changes_nothing_but_the_spring(seed):
         assert np.array_equal(a, b)
 
 
-def test_the_left_hand_leaves_for_its_button_at_once(monkeypatch):
+def test_the_probing_hand_leaves_for_its_button_at_once(monkeypatch):
     """A policy re-plans every few control steps: a wait after the read, or a slow start, looks the same
     in every class, and the policies stalled there (results/learning-probe). Four steps after the read
-    the left palm has covered 2 cm towards its button (0.4-0.7 cm with the reads held 4 steps and a
-    minimum-jerk start)."""
+    the right palm has covered 2 cm towards its button, and the three classes' palms lie apart from each
+    other by more than that: the first chunk after the read already carries the decision."""
     env = DecoSimEnv("probe_button", render=False)
-    palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "left_palm")
+    palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "right_palm")
     read: dict[str, object] = {}
+    moved: dict[int, np.ndarray] = {}
 
     def record(expert):
         read["step"], read["palm"] = expert.env.steps, expert.env.data.site_xpos[palm].copy()
 
     _on_read(monkeypatch, record)
-    for seed in ONE_PER_CLASS:
+    for seed, cls in ONE_PER_CLASS.items():
         expert = make_expert(env)
         obs, _ = env.reset(seed=seed)
         expert.reset()
         while "step" not in read or env.steps < read["step"] + 4:
             obs, *_ = env.step(expert.select_action(obs))
-        assert np.linalg.norm(env.data.site_xpos[palm] - read["palm"]) > 0.02, seed
+        moved[cls] = (env.data.site_xpos[palm] - read["palm"])[:2]
+        assert np.linalg.norm(moved[cls]) > 0.02, seed
         read.clear()
-
-
-def test_the_left_hand_waits_anywhere_along_the_row(monkeypatch):
-    """The left hand waits behind a place along the row drawn per episode from the scene's places (WAIT_ALONG),
-    so the demonstrations read the pads with the left hand anywhere from the soft button to the hard one;
-    the place is the same for the same seed, whoever resets the expert."""
-    env = DecoSimEnv("probe_button", render=False)
-    palm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "left_palm")
-    along: list[float] = []
-
-    def record(expert):
-        task, d = expert.env.task, expert.env.data
-        along.append(float(d.site_xpos[palm][1] - task.button_top(d, 1)[1]))
-
-    _on_read(monkeypatch, record)
-    for seed in (*range(12), 3):
-        expert = make_expert(env)
-        obs, _ = env.reset(seed=seed)
-        expert.reset()
-        n = len(along)
-        while len(along) == n:
-            obs, *_ = env.step(expert.select_action(obs))
-    assert along[3] == pytest.approx(along[-1], abs=1e-9)
-    assert min(along) < -0.06 and max(along) > 0.06, np.round(along, 3)
-    assert max(map(abs, along)) < WAIT_ALONG + 0.01
+    for a in range(len(CLASSES)):
+        for b in range(a):
+            assert np.linalg.norm(moved[a] - moved[b]) > 0.02, moved

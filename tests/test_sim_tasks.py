@@ -26,7 +26,7 @@ from deco.sim.tasks.plug_insert import (
     SOCKET_X,
     SOCKET_Y,
 )
-from deco.sim.tasks.probe_button import CLASSES, ROW_X, ROW_Y, SAMPLE_X, SAMPLE_Y
+from deco.sim.tasks.probe_button import BUTTONS_X, BUTTONS_Y, CLASSES, SAMPLE_X, SAMPLE_Y
 
 
 def _rollout(env, policy, seed):
@@ -70,7 +70,7 @@ DRAWN = {
     "pick_place": {"plate_x", "plate_y", "block_x", "block_y", "block_yaw"},
     "lid_press": {"box_x", "box_y", "stop_stiffness"},
     "plug_insert": {"socket_x", "socket_y", "seat_depth", "friction"},
-    "probe_button": {"sample_x", "sample_y", "row_x", "row_y", "stiffness_class"},
+    "probe_button": {"sample_x", "sample_y", "buttons_x", "buttons_y", "stiffness_class"},
 }
 
 
@@ -93,7 +93,7 @@ def test_drawn_reports_what_the_reset_drew(task):
         "lid_press": {"box_x": BOX_X, "box_y": BOX_Y, "stop_stiffness": STOP_STIFFNESS},
         "plug_insert": {"socket_x": SOCKET_X, "socket_y": SOCKET_Y, "seat_depth": SEAT_DEPTH,
                         "friction": FRICTION},
-        "probe_button": {"sample_x": SAMPLE_X, "sample_y": SAMPLE_Y, "row_x": ROW_X, "row_y": ROW_Y,
+        "probe_button": {"sample_x": SAMPLE_X, "sample_y": SAMPLE_Y, "buttons_x": BUTTONS_X, "buttons_y": BUTTONS_Y,
                          "stiffness_class": (0, len(CLASSES) - 1)},
     }[task]  # fmt: skip
     for draw in draws:

@@ -2,7 +2,8 @@
 
 With touch, the pads' total force on the pressed sample tells its class (CLASS_FORCE's thresholds lie
 between the classes' readings). Blind, the button is a fixed one (`button`, the class's index): what a
-policy without touch can choose. The right hand holds the sample down until the episode ends.
+policy without touch can choose. The right hand does both: it probes the sample, then goes straight
+from the read to the button; the left hand stays at rest.
 """
 
 from __future__ import annotations
@@ -12,21 +13,20 @@ from typing import ClassVar
 
 import numpy as np
 
-from deco.sim.experts.base import HAND_FLAT, PALM_DOWN, ScriptedExpert, ease_out, hand_force
-from deco.sim.tasks.probe_button import BUTTON_DOWN, BUTTON_SPACING, PROBE_DEPTH, ProbeButton
+from deco.sim.experts.base import PALM_DOWN, ScriptedExpert, ease_out, hand_force
+from deco.sim.tasks.probe_button import BUTTON_DOWN, PROBE_DEPTH, ProbeButton
 
 # Pad readings (N) between the classes' forces at the read (their geometric means): the pads read 0.22 / 1.33 /
-# 5.4 N there (seeds 0-29).
-CLASS_FORCE = (0.54, 2.68)
+# 4.4 N there (seeds 0-29).
+CLASS_FORCE = (0.54, 2.42)
 PROBE_STEP = 0.0008  # m per control step while pressing the sample
 PRESS_STEP = 0.001  # m per control step while pressing a button
 READ_STEPS = 1  # control steps held on the sample before reading it
-WAIT_BEHIND = 0.1  # m behind the button row where the left hand waits while the right probes
-# How far along the row (m, either way from its middle) the left hand's wait is drawn, per episode: from
-# wherever it waits, the read alone tells the demonstrations' left hand where to go. Until 5985599 it waited
-# behind the middle button every time; a learned left hand that set off before the read (traced at d3e0bef,
-# the logbook) was then in a place no demonstration had read from.
-WAIT_ALONG = BUTTON_SPACING
+OFF_STEPS, OFF_SHARE, OFF_RISE = (
+    4,
+    0.25,
+    0.03,
+)  # the first leg from the read: steps, share of the way, rise (m)
 TOUCH_ABOVE = 0.012  # palm site this far above a top face: just touching it
 
 
@@ -37,18 +37,8 @@ class ProbeButtonExpert(ScriptedExpert):
         task: ProbeButton = self.env.task
         d = self.env.data
         sample = task.sample_top(d).copy()
-        middle = task.button_top(d, 1).copy()
-        right_above = np.array([sample[0] - 0.01, sample[1], sample[2] + 0.06])
-        along = self.scene_rng(("sample_x", "sample_y", "row_x", "row_y")).uniform(-WAIT_ALONG, WAIT_ALONG)
-        wait = np.array([middle[0] - WAIT_BEHIND, middle[1] + along, middle[2] + 0.06])
-        lift = {}
-        for side, goal in (("left", wait), ("right", right_above)):
-            start = self.pose[side][0]
-            lift[side] = (np.array([start[0], start[1], goal[2]]), PALM_DOWN)
-        yield from self.move(10, **lift, left_hand=HAND_FLAT, right_hand=HAND_FLAT)
-        yield from self.move(20, left=(wait, PALM_DOWN), right=(right_above, PALM_DOWN))
-
-        touch = right_above.copy()
+        above_sample = yield from self.approach_from_above(sample, sample[2])
+        touch = above_sample.copy()
         touch[2] = sample[2] + TOUCH_ABOVE
         yield from self.move(15, right=(touch, PALM_DOWN))
         pos = touch.copy()
@@ -62,17 +52,21 @@ class ProbeButtonExpert(ScriptedExpert):
         button = self._choose()
         top = task.button_top(d, button).copy()
         above = np.array([top[0] - 0.01, top[1], top[2] + 0.05])
-        # Off at full speed: the frame after the read already shows which button, so a policy that
-        # re-plans every few steps carries on towards it instead of waiting at the row.
-        yield from self.move(18, left=(above, PALM_DOWN), profile=ease_out)
+        # Off at once towards the button, rising faster than it goes (the thumb clears the buttons on
+        # the way): the frames after the read already show which button, so a policy that re-plans every
+        # few steps carries on towards it instead of waiting on the sample.
+        off = pos + OFF_SHARE * (above - pos)
+        off[2] = pos[2] + OFF_RISE
+        yield from self.move(OFF_STEPS, right=(off, PALM_DOWN), profile=ease_out)
+        yield from self.move(14, right=(above, PALM_DOWN))
         press = above.copy()
         press[2] = top[2] + TOUCH_ABOVE
-        yield from self.move(10, left=(press, PALM_DOWN))
+        yield from self.move(10, right=(press, PALM_DOWN))
         for _ in range(30):
             if task.button_depth(d, button) >= BUTTON_DOWN + 0.001:
                 break
             press[2] -= PRESS_STEP
-            yield from self.move(1, left=(press, PALM_DOWN))
+            yield from self.move(1, right=(press, PALM_DOWN))
         yield from self.hold(30)
 
     def _choose(self) -> int:
