@@ -70,3 +70,17 @@ def test_record_train_eval(tmp_path):
     assert info["temporal_ensemble_coeff"] == 0.01 and ran_to_its_end(info["episodes"][0], 3)
     with pytest.raises(SystemExit, match="replans every step"):
         main([*args, "--n-videos", "0", "--out", str(report), *te, "--n-action-steps", "4"])
+
+
+def test_eval_threads_follow_the_flag_then_omp_num_threads_then_the_cpus(monkeypatch):
+    """Two `deco eval` runs side by side on a 2-core machine each took cpu_count // workers threads, 4 on 2
+    cores; OMP_NUM_THREADS=1, which the rest of the package's torch jobs follow, now gives them 1 each."""
+    from deco.eval.commands import eval_threads
+
+    monkeypatch.setattr("os.cpu_count", lambda: 8)
+    assert eval_threads(3, workers=1, environ={"OMP_NUM_THREADS": "1"}) == 3
+    assert eval_threads(None, workers=1, environ={"OMP_NUM_THREADS": "1"}) == 1
+    assert eval_threads(None, workers=2, environ={}) == 4
+    assert eval_threads(None, workers=16, environ={"OMP_NUM_THREADS": "many"}) == 1
+    with pytest.raises(SystemExit, match="--threads"):
+        eval_threads(0, workers=1, environ={})

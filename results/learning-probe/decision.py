@@ -6,8 +6,8 @@
 Closed-loop success mixes the decision with everything around it (the reach, the press, recovering from
 one's own drift). This isolates the decision: the touch expert drives each episode up to the step at which
 it reads the pads and chooses; there the policy samples `--draws` chunks from the very observation the
-expert read. Each chunk's commanded left palm, `AHEAD` steps on, is compared with where the expert's
-left palm is commanded `AHEAD` steps on when it chooses each of the three buttons (the touch-blind expert
+expert read. Each chunk's commanded palm of the deciding hand (HAND), `AHEAD` steps on, is compared with where
+the expert's is commanded `AHEAD` steps on when it chooses each of the three buttons (the touch-blind expert
 with that button, from the same seed: the same states up to the decision), and with where it was
 commanded just before the decision (a chunk that waits). The nearest of the four is the chunk's choice.
 A policy that reads the class picks the class's button; one that cannot picks by the class-blind odds of
@@ -33,16 +33,19 @@ from deco.sim.experts import make_expert
 from deco.sim.experts.base import ARM_SLICES
 from deco.sim.experts.probe_button import ProbeButtonExpert
 
-# Control steps after the read. By then the expert's left palm has covered 5.7-9.2 cm (seeds 0, 2, 5; waiting
-# behind the middle button) or 5.7-15 cm (seeds 0-29, the wait drawn along the row since 143ee77), and the
-# three branches' palms lie 7.2 cm apart at least (seeds 0-9).
+# The hand that presses the button: the right one since the seventh design (f37deb2), which probes the sample
+# and then presses; the left one before it (its tables in the logbook ran this script as committed at 860de0f).
+HAND = "right"
+# Control steps after the read. By then the expert's right palm has covered 6.5-8.7 cm (seeds 0-29 but 19,
+# where the expert's hand knocks a wrong button down on its way), and the three branches' palms lie 6.8 cm
+# apart at least (seeds 0-9). (The left hand's, before the seventh design: 5.7-15 cm and 7.2 cm.)
 AHEAD = 8
 BUTTONS = 3
 CHOICES = ("soft button", "medium button", "hard button", "wait")
 
 
 def decision_point(env: DecoSimEnv, seed: int, blind: dict[str, float] | None = None):
-    """(observation at the decision, the expert's left-arm commands from the step before it) for one seed."""
+    """(observation at the decision, the expert's arm commands of HAND from the step before it) for one seed."""
     expert = make_expert(env, blind=blind)
     obs, _ = env.reset(seed=seed)
     expert.reset()
@@ -62,8 +65,8 @@ def decision_point(env: DecoSimEnv, seed: int, blind: dict[str, float] | None = 
                 at_decision = obs
                 commands.append(previous)
             if at_decision is not None:
-                commands.append(action[ARM_SLICES["left"]].copy())
-            previous = action[ARM_SLICES["left"]].copy()
+                commands.append(action[ARM_SLICES[HAND]].copy())
+            previous = action[ARM_SLICES[HAND]].copy()
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 raise RuntimeError(f"seed {seed}: the episode ended before {AHEAD} steps past the decision")
@@ -89,10 +92,10 @@ def main() -> None:
     )
     seen = DecoSimEnv("probe_button", image_size=tuple(args.image_size))
     blind = DecoSimEnv("probe_button", render=False)
-    fk = make_expert(blind).ik["left"]
+    fk = make_expert(blind).ik[HAND]
 
     def palm(q: np.ndarray) -> np.ndarray:
-        """The left palm's position that left-arm joints command."""
+        """The palm's position that HAND's arm joints command."""
         return fk.forward(q)[0]
 
     keep = declared_keys(policy)  # a vision-only policy is shown no taxels
@@ -108,7 +111,7 @@ def main() -> None:
         chosen, distances = [], []
         for _ in range(args.draws):
             chunk = policy.predict_action_chunk(select_keys(obs, keep), generator=generator)
-            d = np.linalg.norm(branches - palm(chunk[AHEAD][ARM_SLICES["left"]]), axis=1)
+            d = np.linalg.norm(branches - palm(chunk[AHEAD][ARM_SLICES[HAND]]), axis=1)
             chosen.append(int(np.argmin(d)))
             distances.append([round(float(x), 4) for x in d])
             confusion[cls, chosen[-1]] += 1
@@ -120,6 +123,7 @@ def main() -> None:
         "adapter": args.adapter,
         "hide_touch": args.hide_touch,
         "ahead": AHEAD,
+        "hand": HAND,
         "draws": args.draws,
         "choices": CHOICES,
         "confusion_class_by_choice": confusion.tolist(),

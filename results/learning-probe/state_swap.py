@@ -9,6 +9,9 @@ with the loop's images) the policy samples `--draws` chunks with the same noise,
 left palm is printed as cm along the row from the middle button (negative: towards the soft one), at the
 chunk's first and last action. The line before them gives the two states' difference per joint, in radians
 and in units of each joint's spread in the training data (the checkpoint's normalization.json).
+
+Written for the sixth design (143ee77: the left hand waits along the row while the right one probes). Since
+the seventh (f37deb2) the left hand stays at rest, so run this with the code of 32142cf.
 """
 
 from __future__ import annotations

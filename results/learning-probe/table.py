@@ -10,6 +10,7 @@
     python benchmarks/readme_tables.py probe-sixth-own-noise \
         results/learning-probe/sixth-own-noise/probe-sixth-own-noise.readme.json
     python benchmarks/readme_tables.py probe-seventh results/learning-probe/seventh/probe-seventh.readme.json
+    python benchmarks/readme_tables.py probe-one-hand results/learning-probe/one-hand/probe-one-hand.readme.json
     python benchmarks/readme_tables.py probe-decision results/learning-probe/probe-decision.readme.json
 
 This folder holds runs/probe2's cells, evaluation reports and training metrics (60 demonstrations of
@@ -22,7 +23,9 @@ fifth/ of runs/probe5 (5985599: the forces small, 0.2-5.4 N, and 4-6x apart); si
 the left hand waits behind a place along the row drawn per episode), evaluated as every run before it with the
 same sampler noise in every episode, and sixth-own-noise/ the same checkpoints evaluated with each episode's
 noise its own (5b8fcc2, runs/probe6n); seventh/ of runs/probe7 (968cc85: the sixth design's demonstrations,
-DECO and DECO.p trained with noise of 0.3 of each joint's spread on the observed state). Each decision/ holds
+DECO and DECO.p trained with noise of 0.3 of each joint's spread on the observed state); one-hand/ of
+runs/probe8 (f37deb2, the task's seventh design: the right hand that probes the sample presses the button
+itself, the buttons standing around the sample). Each decision/ holds
 `decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read.
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
@@ -61,7 +64,7 @@ POLICIES = [
 
 
 # `decision.py`'s reports under DESIGN/decision/: row label, report name
-DESIGNS = ("third", "fourth", "fifth")
+DESIGNS = ("third", "fourth", "fifth", "one-hand")
 DECISIONS = [
     ("DECO", "DECO"),
     ("DECO.p", "DECO.p"),
@@ -133,6 +136,7 @@ def main() -> None:
         "probe-sixth": (HERE / "sixth", ", sixth design, same noise"),
         "probe-sixth-own-noise": (HERE / "sixth-own-noise", ", sixth design"),
         "probe-seventh": (HERE / "seventh", ", state noise"),
+        "probe-one-hand": (HERE / "one-hand", ", one-hand design"),
     }
     split = []
     for name, (home, suffix) in runs.items():

@@ -6,6 +6,7 @@ import argparse
 import functools
 import os
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 from deco.backends import BACKENDS, EXPORTED_BACKENDS
@@ -23,6 +24,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=1000, help="episode k uses seed + k (demos use 0, 1, ...)")
     p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads per worker (default: OMP_NUM_THREADS where it is set, else the CPUs / --workers)",
+    )
     p.add_argument(
         "--batch",
         type=int,
@@ -138,6 +145,20 @@ def untrained_task_warning(checkpoint: str | Path, adapter: str | Path | None, t
     )
 
 
+def eval_threads(requested: int | None, workers: int, environ: Mapping[str, str] = os.environ) -> int:
+    """Torch threads for each evaluation worker: `requested`, else OMP_NUM_THREADS where it is a positive
+    whole number (two evaluations side by side on a small machine each take their share), else the CPUs
+    shared among the workers."""
+    if requested is not None:
+        if requested < 1:
+            raise SystemExit(f"deco eval: --threads must be at least 1, got {requested}")
+        return requested
+    omp = environ.get("OMP_NUM_THREADS", "").strip()
+    if omp.isdigit() and int(omp) > 0:
+        return int(omp)
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
 def _eval(args: argparse.Namespace) -> int:
     from deco.eval.report import summarize, write_report
     from deco.eval.rollout import checkpoint_policy, run_episodes
@@ -155,7 +176,7 @@ def _eval(args: argparse.Namespace) -> int:
             "deco eval: --batch > 1 with torch-compile would compile a graph for every batch size the episodes "
             "reach; use --backend torch, openvino or onnxruntime, or --batch 1"
         )
-    threads = max(1, (os.cpu_count() or 1) // max(1, args.workers))
+    threads = eval_threads(args.threads, args.workers)
     checkpoint, adapter = args.checkpoint, args.adapter
     if args.backend in EXPORTED_BACKENDS:  # export once here, not in every worker
         from deco.backends import MissingBackendError
