@@ -25,7 +25,7 @@ from pathlib import Path
 HERE = Path(__file__).parent
 SLAM = HERE.parent / "pad-levels" / "slam"
 NOW = HERE.parent / "learning-drag-goal"
-PROBE = HERE.parent / "learning-probe" / "sixth-own-noise"  # the task's design since 143ee77
+PROBE = HERE.parent / "learning-probe" / "one-hand"  # the task's seventh design, since f37deb2
 # "pick_place@now": pick_place at this commit's design (each palm aimed at the middle of its grasp window, the
 # plate dragged to a place on the table), from results/learning-drag-goal/; "pick_place" is 4dae5dc's design,
 # on which every policy ran. A mean over the three tasks with each.

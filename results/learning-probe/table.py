@@ -12,6 +12,7 @@
     python benchmarks/readme_tables.py probe-seventh results/learning-probe/seventh/probe-seventh.readme.json
     python benchmarks/readme_tables.py probe-one-hand results/learning-probe/one-hand/probe-one-hand.readme.json
     python benchmarks/readme_tables.py probe-decision results/learning-probe/probe-decision.readme.json
+    python benchmarks/readme_tables.py probe-from-read results/learning-probe/probe-from-read.readme.json
 
 This folder holds runs/probe2's cells, evaluation reports and training metrics (60 demonstrations of
 `probe_button` at ee152ba; DECO, DECO.p on it, DECO.p-blind on it; every policy on the same 100 evaluation
@@ -26,7 +27,9 @@ noise its own (5b8fcc2, runs/probe6n); seventh/ of runs/probe7 (968cc85: the six
 DECO and DECO.p trained with noise of 0.3 of each joint's spread on the observed state); one-hand/ of
 runs/probe8 (f37deb2, the task's seventh design: the right hand that probes the sample presses the button
 itself, the buttons standing around the sample). Each decision/ holds
-`decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read.
+`decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read;
+one-hand/from_read/ holds `from_read.py`'s: the expert drives to its read, the policy finishes the episode
+(from_read_fresh/: the same on 100 seeds from 500,000, which no other run used).
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
 what it felt.
@@ -35,6 +38,7 @@ what it felt.
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import json
 from pathlib import Path
 
@@ -161,6 +165,7 @@ def main() -> None:
     align = ["left", "right", "right", "right", "left", "left"]
     write("probe-classes", {"columns": columns, "align": align, "rows": split}, HERE)
     write("probe-decision", decisions(), HERE)
+    write("probe-from-read", from_reads(), HERE)
 
 
 def decisions() -> dict:
@@ -178,6 +183,29 @@ def decisions() -> dict:
             rows.append(["", "right button", summary["right_button"], "", "", ""])
     columns = ["policy", "drawn class", "soft button", "medium button", "hard button", "waits"]
     return {"columns": columns, "align": ["left", "left", "right", "right", "right", "right"], "rows": rows}
+
+
+def from_reads() -> dict:
+    """`from_read.py`'s reports as rows: successes, then the first button pressed per drawn class."""
+    rows = []
+    runs = [("from_read", ""), ("from_read_fresh", ", seeds from 500,000")]
+    for (folder, suffix), (label, name) in itertools.product(runs, DECISIONS):
+        path = HERE / "one-hand" / folder / f"{name}.json"
+        if not path.is_file():
+            continue
+        label += suffix
+        summary = json.loads(path.read_text())["summary"]
+        confusion = summary["confusion_class_by_first_button"]
+        firsts = ["/".join(map(str, counts)) for counts in confusion]
+        right = sum(counts[c] for c, counts in enumerate(confusion))
+        rows.append([label, summary["successes"], *firsts, f"{right}/{sum(map(sum, confusion))}"])
+    columns = [
+        "policy (one-hand design, from the expert's read)",
+        "success",
+        *(f"first press of {c} samples (soft/medium/hard/none)" for c in CLASSES),
+        "right button first",
+    ]
+    return {"columns": columns, "align": ["left", "right", "left", "left", "left", "right"], "rows": rows}
 
 
 if __name__ == "__main__":

@@ -7,8 +7,8 @@ Registered now:
                  which only the pads feel; over-pressing jams it (strongly tactile)
     plug_insert  push a plug into an opaque socket until it seats at a hidden depth, felt as a force rise;
                  pushing on breaks it (strongly tactile)
-    probe_button feel which of three stiffnesses a sample has with the right hand, press the matching
-                 button with the left (strongly tactile: one discrete fact only the pads tell)
+    probe_button feel which of three stiffnesses a sample has with the right hand, then press the
+                 matching button with it (strongly tactile: one discrete fact only the pads tell)
 
 Planned, on the same `Task` base class: `sorting` (objects on a moving conveyor, each dropped into the
 bin of its colour). Scripted experts live in `deco.sim.experts`, which imports the tasks, never the
