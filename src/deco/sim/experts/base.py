@@ -156,13 +156,6 @@ class ScriptedExpert:
     def script(self) -> Iterator[np.ndarray]:
         raise NotImplementedError
 
-    def scene_rng(self, keys: tuple[str, ...]) -> np.random.Generator:
-        """A generator seeded by the places the task drew (`keys` of its `drawn`): a script's own draws are
-        then fixed by the episode's seed, whoever resets the expert, and independent of the hidden draws
-        that `keys` leaves out."""
-        drawn = self.env.task.drawn(self.env.model)
-        return np.random.default_rng(np.array([drawn[k] for k in keys], dtype=np.float64).view(np.uint32))
-
     def resume(self) -> Iterator[np.ndarray]:
         """The rest of the task from a state the script did not bring about (`take_over`); an expert that
         has one overrides this."""

@@ -22,11 +22,10 @@ CLASS_FORCE = (0.54, 2.42)
 PROBE_STEP = 0.0008  # m per control step while pressing the sample
 PRESS_STEP = 0.001  # m per control step while pressing a button
 READ_STEPS = 1  # control steps held on the sample before reading it
-OFF_STEPS, OFF_SHARE, OFF_RISE = (
-    4,
-    0.25,
-    0.03,
-)  # the first leg from the read: steps, share of the way, rise (m)
+# The first leg from the read: its control steps, the share of the way to the button it covers, its rise (m).
+OFF_STEPS = 4
+OFF_SHARE = 0.25
+OFF_RISE = 0.03
 TOUCH_ABOVE = 0.012  # palm site this far above a top face: just touching it
 
 
