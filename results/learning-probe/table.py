@@ -29,7 +29,8 @@ runs/probe8 (f37deb2, the task's seventh design: the right hand that probes the 
 itself, the buttons standing around the sample). Each decision/ holds
 `decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read;
 one-hand/from_read/ holds `from_read.py`'s: the expert drives to its read, the policy finishes the episode
-(from_read_fresh/: the same on 100 seeds from 500,000, which no other run used).
+(from_read_fresh/: the same on 100 seeds from 500,000, which no other run used); sixth-own-noise/from_read/
+the same on the sixth design's checkpoints (runs/probe6, run with the code of 968cc85).
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
 what it felt.
@@ -188,9 +189,13 @@ def decisions() -> dict:
 def from_reads() -> dict:
     """`from_read.py`'s reports as rows: successes, then the first button pressed per drawn class."""
     rows = []
-    runs = [("from_read", ""), ("from_read_fresh", ", seeds from 500,000")]
+    runs = [
+        ("one-hand/from_read", ""),
+        ("one-hand/from_read_fresh", ", seeds from 500,000"),
+        ("sixth-own-noise/from_read", ", sixth design"),
+    ]
     for (folder, suffix), (label, name) in itertools.product(runs, DECISIONS):
-        path = HERE / "one-hand" / folder / f"{name}.json"
+        path = HERE / folder / f"{name}.json"
         if not path.is_file():
             continue
         label += suffix
@@ -200,7 +205,7 @@ def from_reads() -> dict:
         right = sum(counts[c] for c, counts in enumerate(confusion))
         rows.append([label, summary["successes"], *firsts, f"{right}/{sum(map(sum, confusion))}"])
     columns = [
-        "policy (one-hand design, from the expert's read)",
+        "policy (from the expert's read; the one-hand design unless the row says)",
         "success",
         *(f"first press of {c} samples (soft/medium/hard/none)" for c in CLASSES),
         "right button first",
