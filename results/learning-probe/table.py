@@ -30,7 +30,8 @@ itself, the buttons standing around the sample). Each decision/ holds
 `decision.py`'s reports: which button each policy's chunks head for from the expert's own state at its read;
 one-hand/from_read/ holds `from_read.py`'s: the expert drives to its read, the policy finishes the episode
 (from_read_fresh/: the same on 100 seeds from 500,000, which no other run used); sixth-own-noise/from_read/
-the same on the sixth design's checkpoints (runs/probe6, run with the code of 968cc85).
+the same on the sixth design's checkpoints (runs/probe6, run with the code of 968cc85), and its left_held/
+`from_read.py --hold-left`'s: the policy drives throughout, its left hand the expert's until the read.
 `probe` and `probe-first` have a row per evaluation with its stages and outcomes; `probe-classes` splits
 each evaluation of both runs by the sample's drawn class, which says whether a policy's successes follow
 what it felt.
@@ -193,6 +194,7 @@ def from_reads() -> dict:
         ("one-hand/from_read", ""),
         ("one-hand/from_read_fresh", ", seeds from 500,000"),
         ("sixth-own-noise/from_read", ", sixth design"),
+        ("sixth-own-noise/left_held", ", sixth design, the policy driving, its left hand held"),
     ]
     for (folder, suffix), (label, name) in itertools.product(runs, DECISIONS):
         path = HERE / folder / f"{name}.json"
