@@ -22,7 +22,9 @@ outcome, and a summary (successes, the confusion of class against first button).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -37,30 +39,37 @@ from deco.sim.experts.probe_button import ProbeButtonExpert
 BUTTONS = 3
 
 
+@contextlib.contextmanager
+def expert_reads() -> Iterator[list[int]]:
+    """A list that gets an entry each time a probe_button expert reads the pads and chooses its button, for
+    the length of the `with` block (the script is the only user of this process's expert class)."""
+    read: list[int] = []
+    choose = ProbeButtonExpert._choose
+
+    def spy(self):
+        read.append(self.env.steps)
+        return choose(self)
+
+    ProbeButtonExpert._choose = spy
+    try:
+        yield read
+    finally:
+        ProbeButtonExpert._choose = choose
+
+
 def to_the_read(env: DecoSimEnv, seed: int) -> dict:
     """Drive `seed` with the touch expert up to the frame at which it reads the pads; return that frame."""
     expert = make_expert(env)
     obs, _ = env.reset(seed=seed)
     expert.reset()
-    read: list[dict] = []
-    choose = ProbeButtonExpert._choose
-
-    def spy(self):
-        read.append(self.obs)
-        return choose(self)
-
-    ProbeButtonExpert._choose = spy  # restored below; the script is the only user of this process
-    try:
-        while not read:
+    with expert_reads() as read:
+        while True:
             action = expert.select_action(obs)
             if read:  # the action after the read is the policy's to choose
-                return read[0]
+                return obs
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 raise RuntimeError(f"seed {seed}: the episode ended before the expert's read")
-    finally:
-        ProbeButtonExpert._choose = choose
-    raise AssertionError("unreachable")
 
 
 def left_held_to_the_read(env: DecoSimEnv, seed: int, policy, keep) -> tuple[dict, np.ndarray]:
@@ -70,16 +79,8 @@ def left_held_to_the_read(env: DecoSimEnv, seed: int, policy, keep) -> tuple[dic
     obs, _ = env.reset(seed=seed)
     expert.reset()
     policy.reset(episode_seed=seed)
-    read: list[bool] = []
-    choose = ProbeButtonExpert._choose
-
-    def spy(self):
-        read.append(True)
-        return choose(self)
-
-    ProbeButtonExpert._choose = spy  # restored below; the script is the only user of this process
     left = np.r_[ARM_SLICES["left"], HAND_SLICES["left"]]
-    try:
+    with expert_reads() as read:
         while True:
             held = expert.select_action(obs)
             action = np.array(policy.select_action(select_keys(obs, keep)), copy=True)
@@ -89,8 +90,6 @@ def left_held_to_the_read(env: DecoSimEnv, seed: int, policy, keep) -> tuple[dic
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 raise RuntimeError(f"seed {seed}: the episode ended before the expert's read")
-    finally:
-        ProbeButtonExpert._choose = choose
 
 
 def main() -> None:
